@@ -1,0 +1,1 @@
+"""Speed and quality measurements; results go to docs/BENCHMARKS.md."""

@@ -1,0 +1,187 @@
+"""Classification benchmarks, each measured in this one run (timings on shared machines vary: compare ratios).
+
+    .venv/bin/python -m benchmarks.classification          # ~5 minutes on 2 CPU cores
+
+1. The default `python train.py task=classification`: wall time, test accuracy, time to 99% val accuracy.
+2. Training throughput of the framework (Lightning task, callbacks, logger) against a plain PyTorch loop
+   with the same model, data loader, optimizer and batch size.
+3. ONNX Runtime against PyTorch eager latency at batch 1 and 64.
+4. Data generation against what training consumes: raw generator rate, and the plain loop fed from memory.
+"""
+
+import json
+import tempfile
+import time
+from pathlib import Path
+
+import lightning as L
+import numpy as np
+import onnxruntime as ort
+import torch
+import torch.nn.functional as F
+from lightning.pytorch.loggers import CSVLogger
+from torch.utils.data import DataLoader, TensorDataset
+
+from benchmarks.common import machine, median_time, run_train, write_section
+from cvnets.callbacks import ResumeDataPosition, SeedEveryStep
+from cvnets.data.classification import DigitsDataset
+from cvnets.data.sampler import EpochShuffleSampler
+from cvnets.data.synthetic.digits import digit_sample
+from cvnets.tasks.classification import ClassificationTask
+
+BATCH, WORKERS, STEPS = 128, 2, 250  # the default config's batch size and workers
+
+
+def make_task() -> ClassificationTask:
+    return ClassificationTask(
+        model={"_target_": "cvnets.models.lenet.LeNet"},
+        optimizer={"_target_": "torch.optim.AdamW", "lr": 0.004, "weight_decay": 1e-4},
+        scheduler={"_target_": "torch.optim.lr_scheduler.OneCycleLR", "max_lr": 0.004, "interval": "step"},
+        class_names=[str(i) for i in range(10)],
+        in_channels=1,
+        image_size=[28, 28],
+        mean=[0.1],
+        std=[0.25],
+    )
+
+
+def loader(dataset) -> DataLoader:
+    return DataLoader(
+        dataset,
+        batch_size=BATCH,
+        sampler=EpochShuffleSampler(len(dataset)),
+        num_workers=WORKERS,
+        persistent_workers=WORKERS > 0,
+    )
+
+
+def framework_throughput(tmp: Path) -> float:
+    torch.manual_seed(0)
+    trainer = L.Trainer(
+        accelerator="cpu",
+        devices=1,
+        max_epochs=1,
+        limit_train_batches=STEPS,
+        limit_val_batches=0,
+        deterministic=True,
+        logger=CSVLogger(tmp),
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        callbacks=[SeedEveryStep(0), ResumeDataPosition()],
+    )
+    data = loader(DigitsDataset(60000, "train"))
+    t = time.perf_counter()
+    trainer.fit(make_task(), train_dataloaders=data)
+    return STEPS * BATCH / (time.perf_counter() - t)
+
+
+def plain_throughput(dataset) -> float:
+    """The loop a PyTorch user writes by hand: same model, optimizer, scheduler and loader."""
+    torch.manual_seed(0)
+    task = make_task()
+    model = task.net.train()
+    opt = torch.optim.AdamW(model.parameters(), lr=0.004, weight_decay=1e-4)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=0.004, total_steps=STEPS)
+    t = time.perf_counter()
+    for i, (x, y) in enumerate(loader(dataset)):
+        if i == STEPS:
+            break
+        loss = F.cross_entropy(model(x), y)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+    return STEPS * BATCH / (time.perf_counter() - t)
+
+
+def generator_rate(n: int = 3000) -> float:
+    t = time.perf_counter()
+    for i in range(n):
+        digit_sample(0, "train", i)
+    return n / (time.perf_counter() - t)
+
+
+def latency(run_dir: Path) -> dict[str, float]:
+    task = ClassificationTask.from_checkpoint(run_dir / "checkpoints" / "best.ckpt")
+    session = ort.InferenceSession(str(run_dir / "model.onnx"), providers=["CPUExecutionProvider"])
+    out = {}
+    for b, reps in ((1, 500), (64, 100)):
+        x = torch.rand(b, 1, 28, 28)
+        with torch.inference_mode():
+            out[f"torch_b{b}_ms"] = 1e3 * median_time(lambda x=x: task(x), reps)
+        xn = x.numpy()
+        out[f"ort_b{b}_ms"] = 1e3 * median_time(lambda xn=xn: session.run(None, {"image": xn}), reps)
+    return out
+
+
+def main() -> None:
+    tmp = Path(tempfile.mkdtemp(prefix="cvnets-bench-"))
+    run_dir = tmp / "default"
+    timer = (
+        "+callbacks.val_timer._target_=benchmarks.common.ValidationTimer",
+        f"+callbacks.val_timer.path={tmp}/val.jsonl",
+    )
+    wall = run_train("task=classification", *timer, run_dir=run_dir)
+    test_acc = json.loads((run_dir / "metrics.json").read_text())["accuracy"]
+    vals = [json.loads(line) for line in (tmp / "val.jsonl").read_text().splitlines()]
+    reach = next((v for v in vals if v["val/accuracy"] >= 0.99), None)
+
+    fw = max(framework_throughput(tmp) for _ in range(2))
+    plain = max(plain_throughput(DigitsDataset(60000, "train")) for _ in range(2))
+    samples = [digit_sample(0, "train", i) for i in range(STEPS * BATCH)]
+    images = torch.from_numpy(np.stack([s[0] for s in samples]))[:, None]
+    memory = TensorDataset(images, torch.tensor([s[1] for s in samples]))
+    from_memory = plain_throughput(memory)
+    gen = generator_rate()
+    lat = latency(run_dir)
+
+    rows = [
+        (
+            "default `train.py task=classification`: wall time (train, test, export)",
+            f"{wall:.0f} s",
+            "<= 180 s",
+        ),
+        ("test accuracy (synthetic test split, 10k)", f"{test_acc:.4f}", ">= 0.990"),
+        (
+            "time to 99% val accuracy (checked each epoch)",
+            f"{reach['seconds']:.0f} s (step {reach['step']})" if reach else "not reached",
+            "",
+        ),
+        ("val accuracy per epoch", ", ".join(f"{v['val/accuracy']:.4f}" for v in vals), ""),
+        ("framework training throughput", f"{fw:.0f} img/s", ""),
+        ("plain PyTorch loop, same model/data/batch", f"{plain:.0f} img/s", ""),
+        ("framework / plain", f"{fw / plain:.2f}", ">= 0.90"),
+        ("digit generator, one process", f"{gen:.0f} img/s ({WORKERS} workers: {WORKERS * gen:.0f})", ""),
+        (
+            "plain loop fed from memory / fed by the generator",
+            f"{from_memory / plain:.2f}",
+            "~1 = not the bottleneck",
+        ),
+    ]
+    for b in (1, 64):
+        t, o = lat[f"torch_b{b}_ms"], lat[f"ort_b{b}_ms"]
+        rows.append(
+            (
+                f"latency batch {b}: PyTorch eager / ONNX Runtime",
+                f"{t:.3f} ms / {o:.3f} ms ({t / o:.1f}x)",
+                "ORT faster",
+            )
+        )
+    table = "\n".join(f"| {a} | {b} | {c} |" for a, b, c in rows)
+    md = f"""## Classification (digits, LeNet)
+
+Command: `.venv/bin/python -m benchmarks.classification` — {time.strftime("%Y-%m-%d")}, {machine()}.
+
+| measure | result | target |
+| --- | --- | --- |
+{table}
+"""
+    print(md)
+    write_section("classification", md)
+    (tmp / "results.json").write_text(json.dumps({"rows": rows, "latency": lat}, indent=2))
+
+
+if __name__ == "__main__":
+    np.set_printoptions(precision=4)
+    main()

@@ -1,0 +1,11 @@
+# @package _global_
+# python train.py debug=overfit: a model that cannot memorize a couple of batches has a bug.
+defaults:
+  - override /trainer: cpu
+
+trainer:
+  max_epochs: 30
+  overfit_batches: 2
+  log_every_n_steps: 1
+data:
+  num_workers: 0

@@ -1,0 +1,8 @@
+# @package _global_
+# python train.py debug=smoke: seconds on a CPU, every stage of the pipeline exercised.
+defaults:
+  - override /trainer: smoke
+
+data:
+  num_workers: 0
+  batch_size: 16

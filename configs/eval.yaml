@@ -1,0 +1,19 @@
+# python eval.py task=<task> ckpt_path=FILE.ckpt|FILE.onnx [data=folder data.root=DIR]
+defaults:
+  - _self_
+  - data: digits
+  - model: lenet
+  - trainer: default
+  - paths: default
+  - hydra: default
+  - task: classification
+  - debug: null
+
+seed: 42
+ckpt_path: ???
+metrics_file: ${paths.output_dir}/metrics.json
+# A folder without a test/ subfolder is evaluated whole.
+eval_split: all
+hydra:
+  run:
+    dir: ${paths.output_root}/${task_name}/eval_${now:%Y-%m-%d}_${now:%H-%M-%S}

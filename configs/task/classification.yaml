@@ -1,0 +1,22 @@
+# @package _global_
+# Digit classification: procedural handwriting-like digits, LeNet-5 style CNN, accuracy.
+defaults:
+  - override /data: digits
+  - override /model: lenet
+
+task_name: classification
+headline: accuracy   # logged as val/accuracy and test/accuracy; selects the best checkpoint
+headline_mode: max
+
+module:
+  _target_: cvnets.tasks.classification.ClassificationTask
+  label_smoothing: 0.0
+  optimizer:
+    _target_: torch.optim.AdamW
+    lr: 0.004
+    weight_decay: 0.0001
+  scheduler:
+    _target_: torch.optim.lr_scheduler.OneCycleLR
+    max_lr: ${module.optimizer.lr}
+    pct_start: 0.15
+    interval: step

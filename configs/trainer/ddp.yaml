@@ -1,0 +1,9 @@
+# Multi-device data parallel. On one machine: trainer.devices=N; on a cluster also trainer.num_nodes.
+# Lightning launches the extra ranks into this run's own output dir (one dir per run, not per rank).
+defaults:
+  - default
+strategy: ddp
+accelerator: auto
+devices: 2
+sync_batchnorm: true
+use_distributed_sampler: true

@@ -1,0 +1,11 @@
+_target_: lightning.pytorch.Trainer
+default_root_dir: ${paths.output_dir}
+max_epochs: 3
+accelerator: auto
+devices: 1
+precision: 32-true
+deterministic: true
+num_sanity_val_steps: 0
+log_every_n_steps: 20
+check_val_every_n_epoch: 1
+gradient_clip_val: null

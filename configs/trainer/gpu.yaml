@@ -1,0 +1,7 @@
+defaults:
+  - default
+accelerator: gpu
+devices: 1
+precision: 16-mixed
+deterministic: false
+benchmark: true

@@ -1,0 +1,92 @@
+"""One LightningDataModule for every task: it builds the train/val/test datasets its config names."""
+
+from collections.abc import Sequence
+from typing import Any
+
+import lightning as L
+from hydra.utils import instantiate
+from torch.utils.data import DataLoader, Dataset
+
+from cvnets.data.sampler import EpochShuffleSampler
+from cvnets.errors import ConfigError
+
+
+class DataModule(L.LightningDataModule):
+    """Instantiates each split's dataset config lazily and serves deterministic loaders.
+
+    Every dataset takes `class_names` (None: its own), so a model's classes can be matched by name to a
+    dataset it was not trained on. Datasets expose `class_names`, `channels` and `image_size`.
+    """
+
+    def __init__(
+        self,
+        train: dict | None = None,
+        val: dict | None = None,
+        test: dict | None = None,
+        batch_size: int = 64,
+        num_workers: int = 0,
+        seed: int = 0,
+        class_names: Sequence[str] | None = None,
+        mean: Sequence[float] = (0.5,),
+        std: Sequence[float] = (0.5,),
+        **_: Any,
+    ) -> None:
+        super().__init__()
+        if not isinstance(batch_size, int) or batch_size < 1:
+            raise ConfigError(f"data.batch_size must be a positive integer, got {batch_size!r}")
+        if not isinstance(num_workers, int) or num_workers < 0:
+            raise ConfigError(f"data.num_workers must be an integer >= 0, got {num_workers!r}")
+        if len(mean) != len(std) or any(s <= 0 for s in std):
+            raise ConfigError(f"data.mean and data.std need equal lengths and std > 0, got {mean} / {std}")
+        self.configs = {"train": train, "val": val, "test": test}
+        self.batch_size = batch_size
+        self.num_workers = num_workers
+        self.seed = seed
+        self.mean, self.std = list(mean), list(std)
+        self._class_names = list(class_names) if class_names is not None else None
+        self._datasets: dict[str, Dataset] = {}
+
+    def dataset(self, split: str) -> Dataset:
+        """The dataset of one split, built on first use."""
+        if split not in self._datasets:
+            cfg = self.configs.get(split)
+            if cfg is None:
+                raise ConfigError(f"data.{split} is not configured; this data config has no {split} split")
+            self._datasets[split] = instantiate(cfg, class_names=self._class_names)
+        return self._datasets[split]
+
+    def _any_dataset(self) -> Dataset:
+        split = next(s for s in ("train", "test", "val") if self.configs.get(s) is not None)
+        return self.dataset(split)
+
+    @property
+    def class_names(self) -> list[str]:
+        return list(self._any_dataset().class_names)
+
+    @property
+    def channels(self) -> int:
+        return self._any_dataset().channels
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        return tuple(self._any_dataset().image_size)
+
+    def _loader(self, split: str, shuffle: bool) -> DataLoader:
+        ds = self.dataset(split)
+        return DataLoader(
+            ds,
+            batch_size=self.batch_size,
+            sampler=EpochShuffleSampler(len(ds), self.seed) if shuffle else None,
+            num_workers=self.num_workers,
+            persistent_workers=self.num_workers > 0,
+            collate_fn=getattr(ds, "collate_fn", None),
+        )
+
+    def train_dataloader(self) -> DataLoader:
+        return self._loader("train", shuffle=True)
+
+    def val_dataloader(self) -> DataLoader:
+        return self._loader("val", shuffle=False)
+
+    def test_dataloader(self) -> DataLoader:
+        return self._loader("test", shuffle=False)

@@ -1,0 +1,1 @@
+"""Readers and writers for the standard on-disk layouts of each field."""

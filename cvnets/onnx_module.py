@@ -1,0 +1,40 @@
+"""An exported .onnx file as an nn.Module, so eval.py scores it with the very metric code of a .ckpt."""
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import torch
+from torch import nn
+
+from cvnets.errors import ConfigError
+
+
+class OnnxNet(nn.Module):
+    """Runs ONNX Runtime on CPU in `forward`; returns the graph's first output (the task's raw prediction)."""
+
+    def __init__(self, path: str | Path, expected_task: str) -> None:
+        super().__init__()
+        path = Path(path)
+        try:
+            meta = {p.key: p.value for p in onnx.load(str(path), load_external_data=False).metadata_props}
+        except Exception as e:
+            raise ConfigError(f"ckpt_path {str(path)!r} is not a readable ONNX file ({e})") from e
+        task = meta.get("cvnets.task")
+        if task != expected_task:
+            raise ConfigError(f"{path} is a model for task {task!r}, not {expected_task!r} (set task={task})")
+        self.hparams: dict[str, Any] = {
+            "class_names": json.loads(meta["cvnets.class_names"]),
+            "image_size": json.loads(meta["cvnets.input_size"]),
+            "in_channels": int(meta["cvnets.input_channels"]),
+        }
+        self.session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+        self.output = self.session.get_outputs()[0].name
+
+    def forward(self, image: torch.Tensor) -> torch.Tensor:
+        x = np.ascontiguousarray(image.detach().cpu().numpy(), dtype=np.float32)
+        (y,) = self.session.run([self.output], {"image": x})
+        return torch.from_numpy(y).to(image.device)

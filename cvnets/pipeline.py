@@ -1,0 +1,203 @@
+"""The life of a model: train -> test -> export, evaluate a checkpoint or ONNX file, export a checkpoint.
+
+Entry points (train.py, eval.py, export.py) compose a Hydra config and call one function here. Nothing
+here knows which task it serves: the task's config names its datasets, model and LightningModule.
+"""
+
+import json
+import logging
+import os
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import torch
+from hydra.utils import get_class, instantiate
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+from cvnets.callbacks import AtomicCheckpointIO
+from cvnets.data import DataModule
+from cvnets.errors import ConfigError
+from cvnets.export import export_onnx
+from cvnets.tasks.base import VisionTask
+
+log = logging.getLogger("cvnets")
+
+
+def _plain(node: Any) -> Any:
+    return OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node
+
+
+def build_datamodule(cfg: DictConfig, model_hparams: dict[str, Any] | None = None) -> DataModule:
+    """The configured data; with a trained model's hparams, shaped and labelled the way it expects."""
+    overrides: dict[str, Any] = {}
+    if model_hparams is not None:
+        h, w = model_hparams["image_size"]
+        with open_dict(cfg):
+            cfg.data.image_size = h if h == w else [h, w]
+            if "channels" in cfg.data:
+                cfg.data.channels = model_hparams["in_channels"]
+        overrides["class_names"] = model_hparams["class_names"]
+    data = _plain(cfg.data)
+    if not isinstance(data, dict) or "_target_" not in data:
+        raise ConfigError(
+            "data must be a config group choice (e.g. data=digits or data=folder data.root=PATH)"
+        )
+    return instantiate(dict(data, seed=cfg.seed, **overrides), _recursive_=False)
+
+
+def task_class(cfg: DictConfig) -> type[VisionTask]:
+    target = cfg.module._target_
+    try:
+        cls = get_class(target)
+    except Exception as e:
+        raise ConfigError(f"module._target_ {target!r} cannot be imported: {e}") from e
+    if not issubclass(cls, VisionTask):
+        raise ConfigError(f"module._target_ {target!r} is not a cvnets VisionTask")
+    return cls
+
+
+def build_task(cfg: DictConfig, **shape: Any) -> VisionTask:
+    """The task's LightningModule from plain data only (so checkpoints load with weights_only=True).
+
+    `shape`: class_names, in_channels, image_size, mean, std -- from the data, or from a trained model.
+    """
+    kwargs = _plain(cfg.module)
+    kwargs.pop("_target_")
+    return task_class(cfg)(model=_plain(cfg.model), **shape, **kwargs)
+
+
+def data_shape(datamodule: DataModule) -> dict[str, Any]:
+    """What a new model must fit: classes, channels, size; one mean/std value serves every channel."""
+    c = datamodule.channels
+    mean, std = datamodule.mean, datamodule.std
+    return {
+        "class_names": datamodule.class_names,
+        "in_channels": c,
+        "image_size": list(datamodule.image_size),
+        "mean": mean * c if len(mean) == 1 else mean,
+        "std": std * c if len(std) == 1 else std,
+    }
+
+
+def build_trainer(cfg: DictConfig, task: VisionTask) -> L.Trainer:
+    callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values() if c]
+    loggers = [instantiate(lg) for lg in (cfg.get("logger") or {}).values() if lg] or False
+    return instantiate(cfg.trainer, callbacks=callbacks, logger=loggers, plugins=[AtomicCheckpointIO()])
+
+
+def resolve_ckpt_path(value: str | None, cfg: DictConfig) -> str | None:
+    """`ckpt_path=last` means the newest `last.ckpt` of this task's runs; anything else must exist."""
+    if value in (None, ""):
+        return None
+    if value == "last":
+        runs = Path(cfg.paths.output_root) / cfg.task_name
+        found = sorted(runs.glob("*/checkpoints/last.ckpt"), key=lambda p: p.stat().st_mtime)
+        if not found:
+            raise ConfigError(f"ckpt_path=last: no {runs}/*/checkpoints/last.ckpt to resume from")
+        return str(found[-1])
+    if not Path(value).is_file():
+        raise ConfigError(f"ckpt_path {value!r} does not exist")
+    return value
+
+
+def _write_json(data: dict, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+def _stage_metrics(results: list[dict[str, float]], stage: str = "test") -> dict[str, float]:
+    """`test/accuracy` -> `accuracy`: the names metrics.json and eval.py share."""
+    out = {}
+    for key, value in results[0].items() if results else []:
+        if key.startswith(f"{stage}/"):
+            out[key.removeprefix(f"{stage}/")] = float(value)
+    return out
+
+
+def export_examples(datamodule: DataModule, batch: int = 8) -> list[torch.Tensor]:
+    """Test images for the export self-check: a batch of 1 and a batch of `batch`."""
+    ds = datamodule.dataset("test")
+    x = torch.stack([ds[i][0] for i in range(min(batch, len(ds)))])
+    if len(x) < 2:
+        raise ConfigError("the export check needs at least 2 test samples")
+    return [x[:1], x]
+
+
+def export_task(task: VisionTask, datamodule: DataModule, path: Path) -> Path:
+    diffs = export_onnx(task.cpu().eval().export_spec(export_examples(datamodule)), path)
+    log.info("exported %s (ONNX Runtime vs PyTorch max abs diff: %s)", path, diffs)
+    return path
+
+
+def train(cfg: DictConfig) -> dict[str, Any]:
+    """Fit, test the best checkpoint, export it; returns the test metrics and where things went."""
+    out = Path(cfg.paths.output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    L.seed_everything(cfg.seed, workers=True)
+    datamodule = build_datamodule(cfg)
+    task = build_task(cfg, **data_shape(datamodule))
+    ckpt_path = resolve_ckpt_path(cfg.get("ckpt_path"), cfg)
+    trainer = build_trainer(cfg, task)
+    trainer.fit(task, datamodule=datamodule, ckpt_path=ckpt_path)
+    best = getattr(trainer.checkpoint_callback, "best_model_path", "") or None
+    if trainer.interrupted:
+        raise KeyboardInterrupt
+    result: dict[str, Any] = {"output_dir": str(out), "best_checkpoint": best}
+    if cfg.get("test", True):
+        # Testing with ckpt_path=best also leaves the best weights in `task` for export.
+        metrics = _stage_metrics(trainer.test(task, datamodule=datamodule, ckpt_path=best or None))
+        result["metrics"] = metrics
+        if trainer.is_global_zero:
+            _write_json(metrics, out / "metrics.json")
+    elif best:
+        task.load_state_dict(torch.load(best, map_location="cpu", weights_only=True)["state_dict"])
+    if not trainer.is_global_zero:
+        return result
+    if cfg.get("export", True):
+        result["onnx"] = str(export_task(task, datamodule, out / "model.onnx"))
+    result["pictures"] = [str(p) for p in task.save_pictures(out, datamodule)]
+    return result
+
+
+def _model_hparams(cfg: DictConfig) -> tuple[VisionTask, dict[str, Any]]:
+    """Load a .ckpt, or wrap a .onnx so the task's own test loop computes the metrics for either."""
+    path = resolve_ckpt_path(cfg.get("ckpt_path"), cfg)
+    if path is None:
+        raise ConfigError("ckpt_path is required: a .ckpt from training or its exported .onnx")
+    cls = task_class(cfg)
+    if path.endswith(".onnx"):
+        from cvnets.onnx_module import OnnxNet
+
+        net = OnnxNet(path, expected_task=cls.task_name)
+        c = net.hparams["in_channels"]
+        task = build_task(cfg, **net.hparams, mean=[0.0] * c, std=[1.0] * c)
+        task.net = net  # normalization is inside the graph
+        return task, net.hparams
+    task = cls.from_checkpoint(path)
+    return task, dict(task.hparams)
+
+
+def evaluate(cfg: DictConfig) -> dict[str, float]:
+    """Test metrics of a checkpoint or ONNX model on the task's test split (or a folder)."""
+    task, hp = _model_hparams(cfg)
+    datamodule = build_datamodule(cfg, hp)
+    trainer = instantiate(cfg.trainer, logger=False, callbacks=[])
+    metrics = _stage_metrics(trainer.test(task, datamodule=datamodule))
+    _write_json(metrics, Path(cfg.metrics_file))
+    return metrics
+
+
+def export_checkpoint(cfg: DictConfig) -> Path:
+    """Export a .ckpt to ONNX (with the self-check), next to it unless `output` says where."""
+    path = resolve_ckpt_path(cfg.get("ckpt_path"), cfg)
+    if path is None or not path.endswith(".ckpt"):
+        raise ConfigError(f"ckpt_path must be a .ckpt file, got {path!r}")
+    task = task_class(cfg).from_checkpoint(path)
+    datamodule = build_datamodule(cfg, dict(task.hparams))
+    output = Path(cfg.get("output") or Path(path).with_suffix(".onnx"))
+    return export_task(task, datamodule, output)

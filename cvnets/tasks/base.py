@@ -1,0 +1,141 @@
+"""What every task shares: building its network from plain-data config, optimization, safety checks,
+the export contract and loading from a checkpoint without the Trainer."""
+
+import inspect
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Self
+
+import lightning as L
+import numpy as np
+import torch
+from hydra.utils import get_class, instantiate
+from torch import nn
+
+from cvnets import __version__
+from cvnets.errors import ConfigError, CvnetsError
+from cvnets.models import Normalize, check_input_size
+
+
+class NonFiniteLossError(CvnetsError):
+    """Training produced a NaN or infinite loss."""
+
+
+@dataclass
+class ExportSpec:
+    """How a task's network becomes an ONNX graph and how to tell the export is faithful."""
+
+    module: nn.Module  # image in [0, 1] -> tuple of outputs
+    output_names: list[str]
+    dynamic_axes: dict[str, dict[int, str]]
+    metadata: dict[str, str]
+    check: Callable[[list[np.ndarray], list[np.ndarray]], None]  # (torch outputs, ort outputs); raises
+    examples: list[torch.Tensor] = field(default_factory=list)  # inputs to check with, batch 1 and > 1
+
+
+class VisionTask(L.LightningModule):
+    """A network `Normalize -> model` built from plain data, so hparams load with `weights_only=True`.
+
+    Subclasses define `step(batch, stage)` returning the loss, their metrics, `export_spec` and
+    `save_pictures`. Metrics are logged as `<stage>/<name>`; the task's config names the headline one,
+    which selects checkpoints.
+    """
+
+    task_name: str = ""
+
+    def __init__(
+        self,
+        model: dict,
+        optimizer: dict,
+        class_names: list[str],
+        in_channels: int,
+        image_size: list[int],
+        mean: list[float],
+        std: list[float],
+        scheduler: dict | None = None,
+    ) -> None:
+        super().__init__()
+        self.save_hyperparameters()
+        lr = optimizer.get("lr")
+        if lr is None or not isinstance(lr, int | float) or lr < 0:
+            raise ConfigError(f"module.optimizer.lr must be a number >= 0, got {lr!r}")
+        if len(mean) != in_channels:
+            raise ConfigError(f"data.mean has {len(mean)} values but the images have {in_channels} channels")
+        try:
+            net = instantiate(model, in_channels=in_channels, num_classes=len(class_names))
+        except Exception as e:  # Hydra wraps the model's own error; show the model config that failed
+            raise ConfigError(f"cannot build model {model.get('_target_')!r}: {e}") from e
+        check_input_size(net, tuple(image_size))
+        self.net = nn.Sequential(Normalize(mean, std), net)
+        self.class_names = list(class_names)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+    def step(self, batch: Any, stage: str) -> torch.Tensor:
+        raise NotImplementedError
+
+    def training_step(self, batch: Any, batch_idx: int) -> torch.Tensor:
+        loss = self.step(batch, "train")
+        if not torch.isfinite(loss):
+            raise NonFiniteLossError(
+                f"the training loss became {loss.item()} at epoch {self.current_epoch}, "
+                f"step {self.global_step}; lower module.optimizer.lr or set trainer.gradient_clip_val=1.0"
+            )
+        return loss
+
+    def validation_step(self, batch: Any, batch_idx: int) -> None:
+        self.step(batch, "val")
+
+    def test_step(self, batch: Any, batch_idx: int) -> None:
+        self.step(batch, "test")
+
+    def configure_optimizers(self) -> Any:
+        opt_cfg = dict(self.hparams.optimizer, _partial_=True)
+        optimizer = instantiate(opt_cfg)(self.parameters())
+        if not self.hparams.scheduler:
+            return optimizer
+        sched_cfg = dict(self.hparams.scheduler)
+        interval = sched_cfg.pop("interval", "epoch")
+        make = instantiate(dict(sched_cfg, _partial_=True))
+        extra = {}
+        if "total_steps" in inspect.signature(get_class(sched_cfg["_target_"])).parameters:
+            extra["total_steps"] = self.trainer.estimated_stepping_batches  # run length, for one-cycle
+        scheduler = make(optimizer, **extra)
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": interval}}
+
+    def base_metadata(self) -> dict[str, str]:
+        """ONNX metadata every task writes; tasks add their own keys."""
+        import json
+
+        return {
+            "cvnets.task": self.task_name,
+            "cvnets.class_names": json.dumps(self.class_names),
+            "cvnets.input_size": json.dumps(list(self.hparams.image_size)),
+            "cvnets.input_channels": str(self.hparams.in_channels),
+            "cvnets.version": __version__,
+        }
+
+    def export_spec(self, examples: list[torch.Tensor]) -> ExportSpec:
+        raise NotImplementedError
+
+    def save_pictures(self, output_dir: Path, datamodule: L.LightningDataModule) -> list[Path]:
+        """Write PNGs worth looking at after training; returns their paths."""
+        return []
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path) -> Self:
+        """Rebuild a task from a checkpoint outside the Trainer (plain data only: weights_only=True)."""
+        path = Path(path)
+        if not path.is_file():
+            raise ConfigError(f"ckpt_path {str(path)!r} does not exist")
+        try:
+            ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as e:
+            raise ConfigError(f"ckpt_path {str(path)!r} is not a readable cvnets checkpoint ({e})") from e
+        if "hyper_parameters" not in ckpt or "state_dict" not in ckpt:
+            raise ConfigError(f"ckpt_path {str(path)!r} is not a Lightning checkpoint (no hyper_parameters)")
+        task = cls(**ckpt["hyper_parameters"])
+        task.load_state_dict(ckpt["state_dict"])
+        return task.eval()

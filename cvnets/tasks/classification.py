@@ -1,0 +1,105 @@
+"""Image classification: cross-entropy, accuracy, confusion matrix, logits + probabilities on export."""
+
+import json
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+from torchmetrics.classification import MulticlassAccuracy, MulticlassConfusionMatrix
+
+from cvnets.errors import CvnetsError
+from cvnets.tasks.base import ExportSpec, VisionTask
+from cvnets.visualize import confusion_matrix_image, labelled_grid, save_png
+
+STAGES = ("train", "val", "test")
+
+
+class _WithProbabilities(nn.Module):
+    """Exported graph: image in [0, 1] -> (logits, probabilities)."""
+
+    def __init__(self, net: nn.Module) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        logits = self.net(image)
+        return logits, logits.softmax(dim=1)
+
+
+class ClassificationTask(VisionTask):
+    """Cross-entropy (optional label smoothing); headline metric `accuracy` (fraction in [0, 1])."""
+
+    task_name = "classification"
+
+    def __init__(self, *args: Any, label_smoothing: float = 0.0, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        n = len(self.class_names)
+        # ModuleDict keys must not shadow nn.Module attributes such as `train`.
+        self.accuracy = nn.ModuleDict({f"{s}_": MulticlassAccuracy(n, average="micro") for s in STAGES})
+        self.confusion = MulticlassConfusionMatrix(n)
+
+    def step(self, batch: Any, stage: str) -> torch.Tensor:
+        x, y = batch
+        logits = self(x)
+        loss = F.cross_entropy(logits, y, label_smoothing=self.hparams.label_smoothing)
+        acc = self.accuracy[f"{stage}_"]
+        acc(logits, y)
+        on_step = stage == "train"
+        self.log(f"{stage}/loss", loss, on_step=on_step, on_epoch=True, prog_bar=on_step)
+        self.log(f"{stage}/accuracy", acc, on_step=False, on_epoch=True, prog_bar=True)
+        if stage == "test":
+            self.confusion.update(logits, y)
+        return loss
+
+    def on_test_epoch_start(self) -> None:
+        self.confusion.reset()
+
+    def confusion_matrix(self) -> np.ndarray:
+        """Counts [true, predicted] accumulated over the last test run."""
+        return self.confusion.compute().cpu().numpy()
+
+    def export_spec(self, examples: list[torch.Tensor]) -> ExportSpec:
+        def check(torch_out: list[np.ndarray], ort_out: list[np.ndarray]) -> None:
+            if not np.array_equal(torch_out[0].argmax(1), ort_out[0].argmax(1)):
+                raise CvnetsError("ONNX export check failed: predicted classes differ from PyTorch")
+
+        return ExportSpec(
+            module=_WithProbabilities(self.net),
+            output_names=["logits", "probabilities"],
+            dynamic_axes={"image": {0: "batch"}, "logits": {0: "batch"}, "probabilities": {0: "batch"}},
+            metadata=self.base_metadata(),
+            check=check,
+            examples=examples,
+        )
+
+    @torch.no_grad()
+    def save_pictures(self, output_dir: Path, datamodule: L.LightningDataModule) -> list[Path]:
+        train = datamodule.dataset("train") if datamodule.configs.get("train") else None
+        test = datamodule.dataset("test")
+        paths = []
+        if train is not None:
+            items = [train[i] for i in range(min(64, len(train)))]
+            labels = [self.class_names[y] for _, y in items]
+            grid = labelled_grid(torch.stack([x for x, _ in items]), labels)
+            paths.append(save_png(grid, output_dir / "train_samples.png"))
+        items = [test[i] for i in range(min(64, len(test)))]
+        x = torch.stack([im for im, _ in items])
+        pred = self.eval()(x.to(self.device)).argmax(1).cpu().tolist()
+        labels = [
+            f"{self.class_names[p]}/{self.class_names[y]}" for p, (_, y) in zip(pred, items, strict=True)
+        ]
+        ok = [p == y for p, (_, y) in zip(pred, items, strict=True)]
+        paths.append(save_png(labelled_grid(x, labels, ok), output_dir / "test_predictions.png"))
+        cm = self.confusion_matrix()
+        if cm.sum() > 0:
+            paths.append(
+                save_png(confusion_matrix_image(cm, self.class_names), output_dir / "confusion_matrix.png")
+            )
+            (output_dir / "confusion_matrix.json").write_text(
+                json.dumps({"class_names": self.class_names, "matrix": cm.tolist()})
+            )
+        return paths

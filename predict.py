@@ -1,0 +1,79 @@
+"""Predict with an exported model: `python predict.py ckpt_path=model.onnx input=PATH [batch_size=64]`.
+
+Runs on cvnets.runtime alone (numpy, onnxruntime, Pillow), so it works where torch is not installed.
+Prints one line per image and writes predictions.json to the run dir. Exits 1 when some input was not
+a readable image (the others are still predicted) and 2, without a traceback, on a usage error.
+"""
+
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import hydra
+from omegaconf import DictConfig, MissingMandatoryValue
+
+from cvnets.errors import ConfigError, CvnetsError, DataError
+from cvnets.runtime import expand_inputs, load_model, read_image
+
+# configs/paths reads PROJECT_ROOT when Hydra composes the config, i.e. when main() runs.
+os.environ.setdefault("PROJECT_ROOT", str(Path(__file__).resolve().parent))
+
+
+@hydra.main(version_base="1.3", config_path="configs", config_name="predict")
+def main(cfg: DictConfig) -> None:
+    try:
+        failures = predict(cfg)
+    except MissingMandatoryValue as exc:
+        print(
+            f"error: {exc.full_key} is required; usage: python predict.py ckpt_path=MODEL.onnx input=PATH",
+            file=sys.stderr,
+        )
+        sys.exit(2)
+    except CvnetsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    if failures:
+        sys.exit(1)
+
+
+def predict(cfg: DictConfig) -> int:
+    """Predict every input file, print and save the results; returns how many files could not be read."""
+    ckpt_path = Path(str(cfg.ckpt_path))
+    if ckpt_path.suffix.lower() != ".onnx":
+        raise ConfigError(
+            f"ckpt_path must be a .onnx file produced by training or export, got {str(ckpt_path)!r}"
+        )
+    batch_size = cfg.batch_size
+    if type(batch_size) is not int or batch_size < 1:
+        raise ConfigError(f"batch_size must be a positive integer, got {batch_size!r}")
+    model = load_model(ckpt_path)
+    files = expand_inputs(str(cfg.input))
+
+    predictions: list[dict[str, Any]] = []
+    errors: list[dict[str, str]] = []
+    # Read one batch at a time, so memory stays bounded however many files the input names.
+    for start in range(0, len(files), batch_size):
+        paths, images = [], []
+        for path in files[start : start + batch_size]:
+            try:
+                images.append(read_image(path))
+                paths.append(path)
+            except DataError as exc:
+                print(f"skipped: {exc}", file=sys.stderr)
+                errors.append({"file": str(path), "error": str(exc)})
+        for path, result in zip(paths, model.predict(images, batch_size), strict=True):
+            print(f"{path}\t{model.summarize(result)}")
+            predictions.append({"file": str(path), **result})
+
+    output_file = Path(cfg.output_file)
+    output_file.parent.mkdir(parents=True, exist_ok=True)
+    report = {"model": str(ckpt_path), "task": model.info.task, "predictions": predictions, "errors": errors}
+    output_file.write_text(json.dumps(report, indent=2) + "\n")
+    print(f"{len(predictions)} predicted, {len(errors)} failed; wrote {output_file}")
+    return len(errors)
+
+
+if __name__ == "__main__":
+    main()

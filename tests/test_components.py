@@ -1,0 +1,140 @@
+"""Unit tests of the shared machinery: folder reader, sampler, atomic checkpoints, export check, metrics."""
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+from torch import nn
+
+from cvnets.callbacks import AtomicCheckpointIO
+from cvnets.data.classification import ImageFolderDataset
+from cvnets.data.sampler import EpochShuffleSampler
+from cvnets.errors import CvnetsError, DataError
+from cvnets.export import export_onnx
+from cvnets.tasks.base import ExportSpec
+from cvnets.tasks.classification import ClassificationTask
+
+
+def make_folder(root, classes=("cat", "dog"), per_class=10, size=(33, 21), mode="RGB"):
+    for c in classes:
+        (root / c).mkdir(parents=True)
+        for i in range(per_class):
+            Image.new(mode, size, color=(i * 20, 0, 0) if mode == "RGB" else i * 20).save(
+                root / c / f"{i}.png"
+            )
+    return root
+
+
+def test_folder_reads_any_size_and_mode(tmp_path):
+    make_folder(tmp_path / "a", mode="RGB")
+    ds = ImageFolderDataset(str(tmp_path / "a"), split="all", image_size=28, channels=1)
+    assert ds.class_names == ["cat", "dog"] and len(ds) == 20
+    x, _ = ds[0]
+    assert x.shape == (1, 28, 28) and x.dtype == torch.float32 and 0 <= x.min() <= x.max() <= 1
+    rgb = ImageFolderDataset(str(tmp_path / "a"), split="all", image_size=32, channels=3)
+    assert rgb[0][0].shape == (3, 32, 32)
+
+
+def test_folder_flat_splits_are_disjoint_and_cover_everything(tmp_path):
+    make_folder(tmp_path, per_class=50)
+    splits = {
+        s: {str(p) for p, _ in ImageFolderDataset(str(tmp_path), split=s).samples}
+        for s in ("train", "val", "test")
+    }
+    assert not (splits["train"] & splits["val"]) and not (splits["train"] & splits["test"])
+    assert not (splits["val"] & splits["test"])
+    assert sum(map(len, splits.values())) == 100 and len(splits["train"]) > 60
+
+
+def test_folder_split_subfolders(tmp_path):
+    make_folder(tmp_path / "train", per_class=3)
+    make_folder(tmp_path / "val", per_class=2)
+    assert len(ImageFolderDataset(str(tmp_path), split="train")) == 6
+    assert len(ImageFolderDataset(str(tmp_path), split="val")) == 4
+
+
+def test_folder_matches_model_classes_by_name(tmp_path):
+    make_folder(tmp_path, classes=("dog",))
+    ds = ImageFolderDataset(str(tmp_path), split="all", class_names=["cat", "dog"])
+    assert {y for _, y in ds.samples} == {1}
+    with pytest.raises(DataError, match=r"\['dog'\] are not among the model's classes"):
+        ImageFolderDataset(str(tmp_path), split="all", class_names=["cat", "bird"])
+
+
+def test_folder_errors_name_the_file(tmp_path):
+    make_folder(tmp_path, per_class=1)
+    (tmp_path / "cat" / "broken.png").write_bytes(b"\x89PNG garbage")
+    ds = ImageFolderDataset(str(tmp_path), split="all")
+    with pytest.raises(DataError, match=r"broken\.png"):
+        [ds[i] for i in range(len(ds))]
+    with pytest.raises(DataError, match="no class folders"):
+        ImageFolderDataset(str(tmp_path / "cat"), split="all")
+
+
+def test_sampler_is_a_function_of_seed_and_epoch():
+    a, b = EpochShuffleSampler(100, seed=3), EpochShuffleSampler(100, seed=3)
+    assert list(a) == list(b) and sorted(a) == list(range(100))
+    first = list(a)
+    a.set_epoch(1)
+    assert list(a) != first
+    a.set_epoch(0)
+    a.skip_once(lambda: 30)
+    assert list(a) == first[30:]
+    assert list(a) == first  # the skip applies once
+
+
+def test_atomic_checkpoint_survives_a_failed_save(tmp_path):
+    io = AtomicCheckpointIO()
+    path = tmp_path / "last.ckpt"
+    io.save_checkpoint({"w": torch.ones(3)}, path)
+    with pytest.raises(Exception):  # noqa: B017 -- pickling a lambda fails halfway through the write
+        io.save_checkpoint({"w": torch.zeros(1000), "bad": lambda: 0}, path)
+    assert torch.equal(torch.load(path, weights_only=True)["w"], torch.ones(3))
+    assert [p.name for p in tmp_path.iterdir()] == ["last.ckpt"]
+
+
+class _Noisy(nn.Module):
+    """Differs between runs, so its ONNX export cannot match PyTorch."""
+
+    def forward(self, x):
+        return (x.mean(dim=(2, 3)) + torch.rand(x.shape[0], 1),)
+
+
+def test_export_fails_loudly_on_mismatch(tmp_path):
+    x = torch.rand(4, 1, 8, 8)
+    spec = ExportSpec(
+        _Noisy(), ["out"], {"image": {0: "b"}, "out": {0: "b"}}, {}, lambda a, b: None, [x[:1], x]
+    )
+    with pytest.raises(CvnetsError, match="differs from PyTorch"):
+        export_onnx(spec, tmp_path / "m.onnx")
+    assert not list(tmp_path.iterdir())  # nothing half-written
+
+
+def make_task(**kw):
+    return ClassificationTask(
+        model={"_target_": "cvnets.models.lenet.LeNet"},
+        optimizer={"_target_": "torch.optim.AdamW", "lr": 1e-3},
+        class_names=list("abc"),
+        in_channels=1,
+        image_size=[28, 28],
+        mean=[0.5],
+        std=[0.5],
+        **kw,
+    )
+
+
+def test_accuracy_and_confusion_on_known_predictions():
+    task = make_task()
+    logits = torch.tensor([[5.0, 0, 0], [0, 5.0, 0], [0, 5.0, 0], [0, 0, 5.0]])
+    y = torch.tensor([0, 1, 2, 2])
+    task.accuracy["test_"](logits, y)
+    task.confusion.update(logits, y)
+    assert task.accuracy["test_"].compute().item() == pytest.approx(0.75)
+    np.testing.assert_array_equal(task.confusion_matrix(), [[1, 0, 0], [0, 1, 0], [0, 1, 1]])
+
+
+def test_export_parity_classification(tmp_path):
+    task = make_task().eval()
+    x = torch.rand(5, 1, 28, 28)
+    diffs = export_onnx(task.export_spec([x[:1], x]), tmp_path / "m.onnx")
+    assert max(diffs.values()) <= 1e-4

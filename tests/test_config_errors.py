@@ -1,0 +1,49 @@
+"""Bad configuration fails before training, with one line naming the key and what is valid."""
+
+import pytest
+from helpers import SMOKE, run_entry
+
+CASES = {
+    "unknown task": (
+        ("task=nope",),
+        "Could not find 'task/nope'\n\nAvailable options in 'task':\n\tclassification",
+    ),
+    "unknown model": (("model=nope",), "Available options in 'model':\n\tlenet\n\tresnet"),
+    "batch size 0": (("data.batch_size=0",), "error: data.batch_size must be a positive integer, got 0"),
+    "negative lr": (("module.optimizer.lr=-1",), "error: module.optimizer.lr must be a number >= 0, got -1"),
+    "image too small for model": (
+        ("data.image_size=12",),
+        "error: data.image_size 12x12 is too small for model",
+    ),
+    "missing data root": (
+        ("data=folder", "data.root=/does/not/exist"),
+        "error: data.root '/does/not/exist' does",
+    ),
+    "missing checkpoint": (("ckpt_path=/no/such.ckpt",), "error: ckpt_path '/no/such.ckpt' does not exist"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_bad_config(case, tmp_path):
+    overrides, expected = CASES[case]
+    proc = run_entry(
+        "train.py", *SMOKE, *overrides, f"hydra.run.dir={tmp_path}/run", root=tmp_path, check=False
+    )
+    assert proc.returncode != 0
+    assert expected in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not (tmp_path / "run" / "checkpoints").exists()  # nothing trained
+
+
+def test_non_finite_loss_stops_training(tmp_path):
+    proc = run_entry(
+        "train.py",
+        *SMOKE,
+        "module.optimizer.lr=1e30",
+        "module.scheduler=null",
+        f"hydra.run.dir={tmp_path}/run",
+        root=tmp_path,
+        check=False,
+    )
+    assert proc.returncode == 2
+    assert "loss became" in proc.stderr and "Traceback" not in proc.stderr

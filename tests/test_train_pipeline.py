@@ -1,0 +1,135 @@
+"""The whole life of a classifier through the real entry points: train -> export -> eval -> predict."""
+
+import json
+
+import numpy as np
+import onnx
+import pytest
+import torch
+from helpers import SMOKE, metrics, run_entry
+from PIL import Image
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    root = tmp_path_factory.mktemp("train")
+    run_dir = root / "run"
+    proc = run_entry("train.py", *SMOKE, f"hydra.run.dir={run_dir}", root=root)
+    return root, run_dir, proc
+
+
+def test_run_dir_layout(trained):
+    _, run_dir, proc = trained
+    for name in (
+        "config.yaml",
+        ".hydra/config.yaml",
+        "checkpoints/best.ckpt",
+        "checkpoints/last.ckpt",
+        "model.onnx",
+        "metrics.json",
+        "logs/metrics.csv",
+        "train_samples.png",
+        "test_predictions.png",
+        "confusion_matrix.png",
+    ):
+        assert (run_dir / name).is_file(), name
+    assert str(run_dir) in proc.stdout  # the run says where its outputs are
+    m = metrics(run_dir)
+    assert 0.0 <= m["accuracy"] <= 1.0
+
+
+def test_checkpoint_is_plain_data(trained):
+    _, run_dir, _ = trained
+    ckpt = torch.load(run_dir / "checkpoints/last.ckpt", weights_only=True)
+    assert ckpt["hyper_parameters"]["class_names"] == [str(i) for i in range(10)]
+    assert not list(run_dir.glob("checkpoints/.*tmp*"))
+
+
+def test_onnx_metadata(trained):
+    _, run_dir, _ = trained
+    model = onnx.load(str(run_dir / "model.onnx"))
+    meta = {p.key: p.value for p in model.metadata_props}
+    assert meta["cvnets.task"] == "classification"
+    assert json.loads(meta["cvnets.class_names"]) == [str(i) for i in range(10)]
+    assert json.loads(meta["cvnets.input_size"]) == [28, 28]
+    assert meta["cvnets.input_channels"] == "1"
+    assert [o.name for o in model.graph.output] == ["logits", "probabilities"]
+
+
+def test_eval_ckpt_and_onnx_agree(trained):
+    root, run_dir, _ = trained
+    results = {}
+    for kind, path in (("ckpt", run_dir / "checkpoints/best.ckpt"), ("onnx", run_dir / "model.onnx")):
+        out = root / f"eval_{kind}.json"
+        proc = run_entry(
+            "eval.py",
+            *SMOKE,
+            f"ckpt_path={path}",
+            f"metrics_file={out}",
+            f"hydra.run.dir={root}/e_{kind}",
+            root=root,
+        )
+        assert "accuracy" in proc.stdout
+        results[kind] = json.loads(out.read_text())
+    assert results["ckpt"]["accuracy"] == results["onnx"]["accuracy"] == metrics(run_dir)["accuracy"]
+
+
+def test_export_command(trained, tmp_path):
+    root, run_dir, _ = trained
+    out = tmp_path / "exported.onnx"
+    run_entry("export.py", f"ckpt_path={run_dir / 'checkpoints/best.ckpt'}", f"output={out}", root=root)
+    assert {p.key for p in onnx.load(str(out)).metadata_props} >= {"cvnets.task", "cvnets.class_names"}
+
+
+def test_eval_on_image_folder(trained, tmp_path):
+    """A folder whose classes are a subset of the model's is evaluated; an unknown class is an error."""
+    root, run_dir, _ = trained
+    from cvnets.data.synthetic.digits import digit_sample
+
+    for i in range(12):
+        image, label = digit_sample(7, "test", i)
+        d = tmp_path / "digits" / str(label)
+        d.mkdir(parents=True, exist_ok=True)
+        Image.fromarray((image * 255).astype(np.uint8)).resize((40, 40)).convert("RGB").save(d / f"{i}.png")
+    ok = run_entry(
+        "eval.py",
+        f"ckpt_path={run_dir / 'model.onnx'}",
+        "data=folder",
+        f"data.root={tmp_path / 'digits'}",
+        f"hydra.run.dir={tmp_path}/e",
+        root=root,
+    )
+    assert "accuracy" in ok.stdout
+    (tmp_path / "digits" / "cat").mkdir()
+    Image.new("L", (28, 28)).save(tmp_path / "digits" / "cat" / "x.png")
+    bad = run_entry(
+        "eval.py",
+        f"ckpt_path={run_dir / 'model.onnx'}",
+        "data=folder",
+        f"data.root={tmp_path / 'digits'}",
+        f"hydra.run.dir={tmp_path}/e2",
+        root=root,
+        check=False,
+    )
+    assert bad.returncode == 2 and "cat" in bad.stderr and "Traceback" not in bad.stderr
+
+
+def test_predict_from_onnx(trained, tmp_path):
+    root, run_dir, _ = trained
+    from cvnets.data.synthetic.digits import digit_sample
+
+    for i in range(3):
+        image, _ = digit_sample(0, "test", i)
+        Image.fromarray((image * 255).astype(np.uint8)).save(tmp_path / f"d{i}.png")
+    (tmp_path / "broken.png").write_bytes(b"not an image")
+    proc = run_entry(
+        "predict.py",
+        f"ckpt_path={run_dir / 'model.onnx'}",
+        f"input={tmp_path}",
+        f"hydra.run.dir={tmp_path}/p",
+        root=root,
+        check=False,
+    )
+    assert proc.returncode == 1
+    assert "broken.png" in proc.stdout + proc.stderr
+    assert sum(f"d{i}.png" in proc.stdout for i in range(3)) == 3
