@@ -7,6 +7,7 @@ here knows which task it serves: the task's config names its datasets, model and
 import json
 import logging
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -143,10 +144,14 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     task = build_task(cfg, **data_shape(datamodule))
     ckpt_path = resolve_ckpt_path(cfg.get("ckpt_path"), cfg)
     trainer = build_trainer(cfg, task)
-    trainer.fit(task, datamodule=datamodule, ckpt_path=ckpt_path)
+    try:
+        trainer.fit(task, datamodule=datamodule, ckpt_path=ckpt_path)
+    except SystemExit as e:  # Lightning exits after Ctrl-C or SIGTERM, once callbacks saved what they save
+        saved = out / "checkpoints" / "interrupted.ckpt"
+        if trainer.is_global_zero and saved.is_file():
+            print(f"\ninterrupted; resume with: python train.py ... ckpt_path={saved}", file=sys.stderr)
+        raise SystemExit(e.code or 1) from e  # SIGTERM exits 0 in Lightning: the run did not finish
     best = getattr(trainer.checkpoint_callback, "best_model_path", "") or None
-    if trainer.interrupted:
-        raise KeyboardInterrupt
     result: dict[str, Any] = {"output_dir": str(out), "best_checkpoint": best}
     if cfg.get("test", True):
         # Testing with ckpt_path=best also leaves the best weights in `task` for export.

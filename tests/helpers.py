@@ -2,9 +2,12 @@
 
 import json
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
+
+import lightning as L
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -32,3 +35,14 @@ def metrics(run_dir: Path) -> dict[str, float]:
 
 
 SMOKE = ("debug=smoke",)
+
+
+class SigtermAtStep(L.Callback):
+    """Sends this process SIGTERM at a given step, as a cluster scheduler or `kill` would."""
+
+    def __init__(self, step: int) -> None:
+        self.step = step
+
+    def on_train_batch_start(self, trainer, pl_module, batch, batch_idx) -> None:
+        if trainer.global_step == self.step:
+            os.kill(os.getpid(), signal.SIGTERM)

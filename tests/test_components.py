@@ -129,8 +129,9 @@ def test_accuracy_and_confusion_on_known_predictions():
     y = torch.tensor([0, 1, 2, 2])
     task.accuracy["test_"](logits, y)
     task.confusion.update(logits, y)
+    task.on_test_epoch_end()
     assert task.accuracy["test_"].compute().item() == pytest.approx(0.75)
-    np.testing.assert_array_equal(task.confusion_matrix(), [[1, 0, 0], [0, 1, 0], [0, 1, 1]])
+    np.testing.assert_array_equal(task.test_confusion, [[1, 0, 0], [0, 1, 0], [0, 1, 1]])
 
 
 def test_export_parity_classification(tmp_path):

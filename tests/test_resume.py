@@ -47,3 +47,16 @@ def test_resume_last_finds_newest_run(reference):
         "/outputs/classification/" in proc.stderr + proc.stdout and "last.ckpt" in proc.stderr + proc.stdout
     )
     assert metrics(root / "last") == full
+
+
+def test_resume_after_sigterm(reference):
+    """A killed run saves checkpoints/interrupted.ckpt and says how to resume; resuming ends identically."""
+    root, full = reference
+    kill = ("+callbacks.kill._target_=tests.helpers.SigtermAtStep", "+callbacks.kill.step=5")
+    proc = run_entry("train.py", *TWO_EPOCHS, *kill, f"hydra.run.dir={root}/killed", root=root, check=False)
+    saved = root / "killed/checkpoints/interrupted.ckpt"
+    assert proc.returncode != 0 and saved.is_file()
+    assert f"ckpt_path={saved}" in proc.stderr
+    assert not (root / "killed/metrics.json").exists()
+    run_entry("train.py", *TWO_EPOCHS, f"ckpt_path={saved}", f"hydra.run.dir={root}/after_kill", root=root)
+    assert metrics(root / "after_kill") == full

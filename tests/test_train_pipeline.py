@@ -1,5 +1,6 @@
 """The whole life of a classifier through the real entry points: train -> export -> eval -> predict."""
 
+import csv
 import json
 
 import numpy as np
@@ -133,3 +134,59 @@ def test_predict_from_onnx(trained, tmp_path):
     assert proc.returncode == 1
     assert "broken.png" in proc.stdout + proc.stderr
     assert sum(f"d{i}.png" in proc.stdout for i in range(3)) == 3
+
+
+def test_sweep_runs_each_job_in_its_own_dir(tmp_path):
+    sweep = tmp_path / "sweep"
+    run_entry(
+        "train.py",
+        "-m",
+        "model=lenet,resnet",
+        *SMOKE,
+        "export=false",
+        f"hydra.sweep.dir={sweep}",
+        root=tmp_path,
+    )
+    for job, target in (("0", "LeNet"), ("1", "ResNet")):
+        assert (sweep / job / "metrics.json").is_file()
+        assert target in (sweep / job / "config.yaml").read_text()
+
+
+def test_overfit_debug_overlay_memorizes(tmp_path):
+    run_entry(
+        "train.py",
+        "debug=overfit",
+        "trainer.max_epochs=12",
+        "export=false",
+        "test=false",
+        f"hydra.run.dir={tmp_path}/run",
+        root=tmp_path,
+    )
+
+    lines = (tmp_path / "run/logs/metrics.csv").read_text().splitlines()
+    rows = [r for r in csv.DictReader(lines) if r.get("train/accuracy")]
+    assert float(rows[-1]["train/accuracy"]) == 1.0 and float(rows[-1]["train/loss_epoch"]) < 0.05
+
+
+def test_ddp_two_cpu_processes_share_one_run_dir(tmp_path):
+    run_dir = tmp_path / "ddp"
+    limits = (
+        "+trainer.limit_train_batches=4",
+        "+trainer.limit_val_batches=2",
+        "+trainer.limit_test_batches=2",
+    )
+    run_entry(
+        "train.py",
+        "trainer=ddp",
+        "trainer.accelerator=cpu",
+        "trainer.devices=2",
+        "trainer.max_epochs=1",
+        *limits,
+        "data.num_workers=0",
+        "data.batch_size=16",
+        f"hydra.run.dir={run_dir}",
+        root=tmp_path,
+    )
+    assert (run_dir / "model.onnx").is_file() and (run_dir / "metrics.json").is_file()
+    assert (run_dir / "train_ddp_process_1.log").is_file()  # rank 1 ran, in the same dir
+    assert not (tmp_path / "outputs").exists()

@@ -4,8 +4,11 @@ defaults:
   - override /trainer: cpu
 
 trainer:
-  max_epochs: 30
+  max_epochs: 40
   overfit_batches: 2
   log_every_n_steps: 1
 data:
   num_workers: 0
+  batch_size: 16
+module:
+  scheduler: null

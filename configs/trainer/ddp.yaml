@@ -5,5 +5,5 @@ defaults:
 strategy: ddp
 accelerator: auto
 devices: 2
-sync_batchnorm: true
+sync_batchnorm: false  # true on GPUs for small per-device batches (not supported on CPU)
 use_distributed_sampler: true

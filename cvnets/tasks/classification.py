@@ -58,9 +58,9 @@ class ClassificationTask(VisionTask):
     def on_test_epoch_start(self) -> None:
         self.confusion.reset()
 
-    def confusion_matrix(self) -> np.ndarray:
-        """Counts [true, predicted] accumulated over the last test run."""
-        return self.confusion.compute().cpu().numpy()
+    def on_test_epoch_end(self) -> None:
+        # Computed here, on every rank at once (it syncs across processes), for save_pictures.
+        self.test_confusion = self.confusion.compute().cpu().numpy()
 
     def export_spec(self, examples: list[torch.Tensor]) -> ExportSpec:
         def check(torch_out: list[np.ndarray], ort_out: list[np.ndarray]) -> None:
@@ -94,8 +94,8 @@ class ClassificationTask(VisionTask):
         ]
         ok = [p == y for p, (_, y) in zip(pred, items, strict=True)]
         paths.append(save_png(labelled_grid(x, labels, ok), output_dir / "test_predictions.png"))
-        cm = self.confusion_matrix()
-        if cm.sum() > 0:
+        cm = getattr(self, "test_confusion", None)
+        if cm is not None:
             paths.append(
                 save_png(confusion_matrix_image(cm, self.class_names), output_dir / "confusion_matrix.png")
             )
