@@ -1,11 +1,12 @@
 """Procedural MNIST-style handwritten digits: 28x28 grayscale, white ink on black, classes 0-9.
 
 Each class has several pen-stroke templates (writing styles) authored as smooth splines in a 0-100 box.
-Per sample the control points are jittered, the dense stroke points get a smooth elastic displacement and
-a random affine (aspect, slant, rotation), then are normalised like MNIST (longest side of the digit to a
-~20 px box, centre of mass at the image centre). Strokes are rendered as a sum of Gaussian pen dabs, which
-is separable, so the whole image is one small matrix product; a saturating curve turns the dab density
-into a flat-topped, anti-aliased stroke whose width and softness vary per sample.
+Per sample: jittered control points, a random affine (aspect, slant, rotation up to 15 deg), a smooth
+elastic displacement of the dense pen positions, then MNIST-like normalisation (the inked digit spans
+~17-21 px on its longest side, centre of mass at the image centre). Strokes are a sum of Gaussian pen
+dabs; being separable, the whole image is one small matrix product (~70 us per sample on one core). A
+saturating curve turns dab density into flat-topped, anti-aliased strokes of varying width and softness;
+ink intensity and faint noise come from random crops of fixed textures.
 """
 
 from __future__ import annotations
@@ -75,7 +76,8 @@ _STYLES: dict[int, list[tuple[float, str]]] = {
         (0.4, "72 10, 48 0, 24 10, 24 32, 50 48, 78 66, 80 90, 50 100, 20 90, 22 66, 50 48, 72 32, 78 18"),
         (
             0.7,
-            "50 0, 25 12, 25 35, 50 45, 75 35, 75 12, 50 0, 40 3; 50 45, 20 60, 18 85, 50 100, 82 85, 80 60, 50 45",
+            "50 0, 25 12, 25 35, 50 45, 75 35, 75 12, 50 0, 40 3; "
+            "50 45, 20 60, 18 85, 50 100, 82 85, 80 60, 50 45",
         ),
     ],
     9: [
@@ -87,7 +89,8 @@ _STYLES: dict[int, list[tuple[float, str]]] = {
 }
 
 _SPACING = 2.8  # template units (of 100) between dense pen dabs; ~0.5 px after normalisation
-_GRID = np.tile(np.arange(256.0), (2, 1))
+_MAX_SIZE = 256  # bounded by the noise textures
+_ARANGE = np.arange(_MAX_SIZE, dtype=np.float32)
 
 
 def _piece_basis(pts: np.ndarray) -> np.ndarray:
@@ -151,61 +154,74 @@ def _build(spec: str) -> _Template:
 
 _TEMPLATES: list[list[_Template]] = [[_build(s) for _, s in _STYLES[k]] for k in range(10)]
 _CUM_WEIGHTS: list[list[float]] = [np.cumsum([w for w, _ in _STYLES[k]]).tolist() for k in range(10)]
-# elastic waves: rows (fx, fy, phase) = u * scale + offset; frequencies up to 1.3 cycles per digit height
-_WAVE_SCALE = np.array([[2.6, 2.6, 1.0]] * 3) * (2 * np.pi)
-_WAVE_OFFSET = np.array([[-1.3, -1.3, 0.0]] * 3) * (2 * np.pi)
-# wave mixing: rows (dx, dy, pressure) = (u - 0.5) * scale
-_MIX_SCALE = np.array([[0.08] * 3, [0.08] * 3, [0.25] * 3])
-# fixed noise texture (deterministic, shared by all processes); samples use random crops of it
-_NOISE = np.random.default_rng(12345).random((256, 256), dtype=np.float32)
+# elastic waves: rows (fx, fy, phase) = u * scale + offset; up to 1.6 cycles per digit height
+_WAVE_SCALE = np.array([[3.2, 3.2, 1.0]] * 3) * (2 * np.pi)
+_WAVE_OFFSET = np.array([[-1.6, -1.6, 0.0]] * 3) * (2 * np.pi)
+# wave mixing: rows (dx, dy, 0, pressure) = (u - 0.5) * scale; the zero row keeps points homogeneous
+_MIX_SCALE = np.array([[0.07] * 3, [0.07] * 3, [0.0] * 3, [0.25] * 3])
+# fixed noise textures (deterministic in every process); samples use random crops of them
+_NOISE_RNG = np.random.default_rng(12345)
+_NOISE_MUL = 1.0 - 0.1 * _NOISE_RNG.random((_MAX_SIZE, _MAX_SIZE), dtype=np.float32)  # ink intensity texture
+_NOISE_ADD = 0.03 * _NOISE_RNG.random((_MAX_SIZE, _MAX_SIZE), dtype=np.float32)  # faint background speckle
+
+
+def _fit(offset: float, lo: float, hi: float, size: int) -> float:
+    """Shift a centre-of-mass offset just enough that the stroke span [lo, hi] + ink stays in the frame."""
+    margin = 2.5 * size / 28.0
+    return offset + max(0.0, margin - (lo + offset)) - max(0.0, hi + offset - (size - 1 - margin))
 
 
 def render_digit(rng: np.random.Generator, label: int, size: int = IMAGE_SIZE) -> np.ndarray:
     """Render one random handwritten-looking digit `label` as float32 (size, size) in [0, 1]."""
+    if not 0 <= label < 10 or not 8 <= size <= _MAX_SIZE:
+        raise ValueError(f"need 0 <= label < 10 and 8 <= size <= {_MAX_SIZE}, got {label=}, {size=}")
     cum = _CUM_WEIGHTS[label]
-    uu = rng.random(40)
+    uu = rng.random(37)  # 0 style, 1 jitter, 2-22 waves, 23-36 affine, size, pen, position, ink
     u = uu.tolist()
     tpl = _TEMPLATES[label][min(bisect.bisect(cum, u[0] * cum[-1]), len(cum) - 1)]
     # jitter control points, then affine (aspect, slant with right-leaning bias, small rotation)
     ctrl = tpl.ctrl.copy()
     ctrl[:2] += rng.standard_normal((2, ctrl.shape[1])) * (0.02 + 0.03 * u[1])
-    aspect, shear, rot = 0.7 + 0.6 * u[20], -0.3 + 0.8 * u[21], (u[22] - 0.5) * 0.5
+    aspect, shear, rot = 0.7 + 0.6 * u[23], -0.3 + 0.8 * u[24], (u[25] - 0.5) * 0.52
     c, s = math.cos(rot), math.sin(rot)
     affine = np.array([[c * aspect, -c * shear - s, 0.0], [s * aspect, c - s * shear, 0.0], [0.0, 0.0, 1.0]])
     pts = (affine @ ctrl) @ tpl.basis  # (3, K) homogeneous dense pen positions
-    # smooth elastic warp and pen pressure from three random plane waves
+    # smooth elastic warp and pen pressure, both from three random plane waves
     waves = np.sin((uu[2:11].reshape(3, 3) * _WAVE_SCALE + _WAVE_OFFSET) @ pts)
-    mix = ((uu[11:20].reshape(3, 3) - 0.5) * _MIX_SCALE) @ waves  # rows: dx, dy, pressure
-    xy = pts[:2] + mix[:2]
-    # MNIST-like normalisation: longest side to ~17 px (ink ~20 px), centre of mass to the image centre
-    d = xy[:, 1:] - xy[:, :-1]
-    w = np.hypot(d[0], d[1]) * tpl.link * (1.0 + mix[2, :-1])  # ink per dab: arc length x pressure
-    xy = xy[:, :-1]
-    ext = xy.max(1) - xy.min(1)
+    mix = ((uu[11:23].reshape(4, 3) - 0.5) * _MIX_SCALE) @ waves
+    pts += mix[:3]
+    # ink per dab = arc length to the next dab (0 across pen lifts) x pressure
+    d = pts[:2, 1:] - pts[:2, :-1]
+    w = np.hypot(d[0], d[1])
+    w *= tpl.link
+    w += w * mix[3, :-1]
+    pts = pts[:, :-1]
+    # MNIST-like normalisation: longest side 14-17.5 px (ink ~17-21 px), centre of mass to the image centre
+    (x0, y0), (x1, y1) = pts[:2].min(1).tolist(), pts[:2].max(1).tolist()
+    mx, my, mass = (pts @ w).tolist()
     px = size / 28.0
-    scale = (14.0 + 3.5 * u[23]) * px / max(ext[0], ext[1])
-    com = (xy @ w) / w.sum()
-    centre = (size - 1) / 2.0
-    # pen: separable Gaussian dabs (per-axis width acts like a nib), computed in pre-scale units
-    sigma = (0.5 + 0.5 * u[26]) * px / scale
-    sx, sy = sigma * (0.85 + 0.3 * u[27]), sigma * (0.85 + 0.3 * u[28])
-    off = np.array([[com[0] + (u[24] - 0.5) * 1.4 * px / scale], [com[1] + (u[25] - 0.5) * 1.4 * px / scale]])
-    grid = (_GRID[:, :size] - centre) / scale + off  # (2, size) pixel centres in pre-scale units
-    g = grid[:, :, None].astype(np.float32) - xy[:, None, :].astype(np.float32)
+    scale = (14.0 + 3.5 * u[26]) * px / max(x1 - x0, y1 - y0)
+    # pen: separable Gaussian dabs, per-axis widths (a nib). Work in pixel units scaled by 1/(sqrt(2) sigma)
+    sigma = (0.45 + 0.6 * u[27]) * px * math.sqrt(2.0)
+    kx, ky = 1.0 / (sigma * (0.85 + 0.3 * u[28])), 1.0 / (sigma * (0.85 + 0.3 * u[29]))
+    cx = _fit((size - 1) / 2.0 + (u[30] - 0.5) * 1.4 * px - mx / mass * scale, x0 * scale, x1 * scale, size)
+    cy = _fit((size - 1) / 2.0 + (u[31] - 0.5) * 1.4 * px - my / mass * scale, y0 * scale, y1 * scale, size)
+    to_px = np.array([[kx * scale, 0.0, kx * cx], [0.0, ky * scale, ky * cy]])
+    grid = np.array([[kx], [ky]], np.float32) * _ARANGE[:size]  # scaled pixel centres per axis
+    g = grid[:, :, None] - (to_px @ pts).astype(np.float32)[:, None, :]  # (2, size, K)
     g *= g
-    g *= np.array([[[-0.5 / (sx * sx)]], [[-0.5 / (sy * sy)]]], np.float32)
-    # clamp: float32 exp of large negatives yields subnormals, which are ~10x slower
-    np.maximum(g, np.float32(-30.0), out=g)
+    np.minimum(g, np.float32(30.0), out=g)  # float32 exp of large negatives is subnormal and ~10x slower
+    g *= np.float32(-1.0)
     np.exp(g, out=g)
-    w = (w / (2.5066 * math.sqrt(sx * sy))).astype(np.float32)
-    density = (g[1] * w) @ g[0].T  # (y, x); ~1 on a stroke centreline
-    img = np.tanh(density * np.float32(2.5 + 3.5 * u[29]))
-    # ink intensity and mild multiplicative + additive noise from a random crop of the noise texture
-    oy, ox = int(u[33] * (256 - size)), int(u[34] * (256 - size))
-    tex = _NOISE[oy : oy + size, ox : ox + size]
-    a_mul, a_add = 0.1 * u[31], 0.03 * u[32]
-    img *= (1.0 - a_mul - a_add) * (0.92 + 0.08 * u[30]) + a_mul * tex
-    img += a_add * _NOISE[ox : ox + size, oy : oy + size]
+    w *= scale * math.sqrt(kx * ky / math.pi)  # dab weight: centreline density ~1 x pressure
+    density = (g[1] * w.astype(np.float32)) @ g[0].T  # (y, x)
+    density *= np.float32(2.5 + 3.5 * u[32])
+    img = np.tanh(density, out=density)
+    # ink intensity, plus mild multiplicative and additive noise from random crops of fixed textures
+    oy, ox = int(u[33] * (_MAX_SIZE - size)), int(u[34] * (_MAX_SIZE - size))
+    img *= _NOISE_MUL[oy : oy + size, ox : ox + size]
+    img *= np.float32(0.92 + 0.05 * u[35])
+    img += _NOISE_ADD[oy : oy + size, ox : ox + size] * np.float32(u[36])
     return img
 
 
