@@ -10,6 +10,7 @@
 """
 
 import json
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -25,11 +26,13 @@ from torch.utils.data import DataLoader, TensorDataset
 from benchmarks.common import machine, median_time, run_train, write_section
 from cvnets.callbacks import ResumeDataPosition, SeedEveryStep
 from cvnets.data.classification import DigitsDataset
+from cvnets.data.datamodule import auto_workers
 from cvnets.data.sampler import EpochShuffleSampler
 from cvnets.data.synthetic.digits import digit_sample
 from cvnets.tasks.classification import ClassificationTask
 
-BATCH, WORKERS, STEPS = 128, 2, 250  # the default config's batch size and workers
+BATCH, STEPS = 128, 250  # the default config's batch size
+WORKERS = auto_workers()  # the default config's loader processes on this machine
 
 
 def make_task() -> ClassificationTask:
@@ -45,13 +48,13 @@ def make_task() -> ClassificationTask:
     )
 
 
-def loader(dataset) -> DataLoader:
+def loader(dataset, workers: int = WORKERS) -> DataLoader:
     return DataLoader(
         dataset,
         batch_size=BATCH,
         sampler=EpochShuffleSampler(len(dataset)),
-        num_workers=WORKERS,
-        persistent_workers=WORKERS > 0,
+        num_workers=workers,
+        persistent_workers=workers > 0,
     )
 
 
@@ -76,7 +79,7 @@ def framework_throughput(tmp: Path) -> float:
     return STEPS * BATCH / (time.perf_counter() - t)
 
 
-def plain_throughput(dataset) -> float:
+def plain_throughput(dataset, workers: int = WORKERS) -> float:
     """The loop a PyTorch user writes by hand: same model, optimizer, scheduler and loader."""
     torch.manual_seed(0)
     task = make_task()
@@ -84,7 +87,7 @@ def plain_throughput(dataset) -> float:
     opt = torch.optim.AdamW(model.parameters(), lr=0.004, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=0.004, total_steps=STEPS)
     t = time.perf_counter()
-    for i, (x, y) in enumerate(loader(dataset)):
+    for i, (x, y) in enumerate(loader(dataset, workers)):
         if i == STEPS:
             break
         loss = F.cross_entropy(model(x), y)
@@ -133,6 +136,7 @@ def main() -> None:
     images = torch.from_numpy(np.stack([s[0] for s in samples]))[:, None]
     memory = TensorDataset(images, torch.tensor([s[1] for s in samples]))
     from_memory = plain_throughput(memory)
+    two_workers = plain_throughput(DigitsDataset(60000, "train"), workers=2)
     gen = generator_rate()
     lat = latency(run_dir)
 
@@ -152,12 +156,14 @@ def main() -> None:
         ("framework training throughput", f"{fw:.0f} img/s", ""),
         ("plain PyTorch loop, same model/data/batch", f"{plain:.0f} img/s", ""),
         ("framework / plain", f"{fw / plain:.2f}", ">= 0.90"),
-        ("digit generator, one process", f"{gen:.0f} img/s ({WORKERS} workers: {WORKERS * gen:.0f})", ""),
+        (f"loader processes (data.num_workers=auto on {os.cpu_count()} cores)", f"{WORKERS}", ""),
         (
-            "plain loop fed from memory / fed by the generator",
-            f"{from_memory / plain:.2f}",
-            "~1 = not the bottleneck",
+            "digit generator alone, one core",
+            f"{gen:.0f} img/s ({gen / plain:.1f}x what training consumes)",
+            "> 1",
         ),
+        ("plain loop fed from memory (no generation at all)", f"{from_memory:.0f} img/s", ""),
+        ("plain loop fed by the generator in 2 worker processes", f"{two_workers:.0f} img/s", ""),
     ]
     for b in (1, 64):
         t, o = lat[f"torch_b{b}_ms"], lat[f"ort_b{b}_ms"]

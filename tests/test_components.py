@@ -139,3 +139,15 @@ def test_export_parity_classification(tmp_path):
     x = torch.rand(5, 1, 28, 28)
     diffs = export_onnx(task.export_spec([x[:1], x]), tmp_path / "m.onnx")
     assert max(diffs.values()) <= 1e-4
+
+
+def test_batches_do_not_depend_on_worker_count():
+    from cvnets.data import DataModule
+
+    ds = {"_target_": "cvnets.data.classification.DigitsDataset", "size": 40, "split": "train"}
+
+    def first_epoch(workers):
+        dm = DataModule(train=ds, batch_size=8, num_workers=workers, seed=5)
+        return torch.cat([x for x, _ in dm.train_dataloader()])
+
+    assert torch.equal(first_epoch(0), first_epoch(2))

@@ -2,7 +2,7 @@
 _target_: cvnets.data.DataModule
 image_size: 28
 batch_size: 128
-num_workers: 2
+num_workers: auto  # loader processes; auto: none on <= 2 cores, else cores - 2 (max 8)
 mean: [0.1]
 std: [0.25]
 train:

@@ -5,7 +5,7 @@ root: ???
 image_size: 28
 channels: 1
 batch_size: 128
-num_workers: 2
+num_workers: auto  # loader processes; auto: none on <= 2 cores, else cores - 2 (max 8)
 mean: [0.5]
 std: [0.5]
 train:

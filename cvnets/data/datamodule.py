@@ -1,5 +1,6 @@
 """One LightningDataModule for every task: it builds the train/val/test datasets its config names."""
 
+import os
 from collections.abc import Sequence
 from typing import Any
 
@@ -9,6 +10,12 @@ from torch.utils.data import DataLoader, Dataset
 
 from cvnets.data.sampler import EpochShuffleSampler
 from cvnets.errors import ConfigError
+
+
+def auto_workers() -> int:
+    """Loader processes worth having: none on a 2-core machine, where generating in the training process
+    beats sharing the cores with workers (docs/BENCHMARKS.md), else up to 8 leaving 2 cores to training."""
+    return max(0, min(8, (os.cpu_count() or 1) - 2))
 
 
 class DataModule(L.LightningDataModule):
@@ -24,7 +31,7 @@ class DataModule(L.LightningDataModule):
         val: dict | None = None,
         test: dict | None = None,
         batch_size: int = 64,
-        num_workers: int = 0,
+        num_workers: int | str = "auto",
         seed: int = 0,
         class_names: Sequence[str] | None = None,
         mean: Sequence[float] = (0.5,),
@@ -34,8 +41,10 @@ class DataModule(L.LightningDataModule):
         super().__init__()
         if not isinstance(batch_size, int) or batch_size < 1:
             raise ConfigError(f"data.batch_size must be a positive integer, got {batch_size!r}")
+        if num_workers == "auto":
+            num_workers = auto_workers()
         if not isinstance(num_workers, int) or num_workers < 0:
-            raise ConfigError(f"data.num_workers must be an integer >= 0, got {num_workers!r}")
+            raise ConfigError(f"data.num_workers must be an integer >= 0 or 'auto', got {num_workers!r}")
         if len(mean) != len(std) or any(s <= 0 for s in std):
             raise ConfigError(f"data.mean and data.std need equal lengths and std > 0, got {mean} / {std}")
         self.configs = {"train": train, "val": val, "test": test}
