@@ -1,8 +1,10 @@
 """Predict with an exported model: `python predict.py ckpt_path=model.onnx input=PATH [batch_size=64]`.
 
 Runs on cvnets.runtime alone (numpy, onnxruntime, Pillow), so it works where torch is not installed.
-Prints one line per image and writes predictions.json to the run dir. Exits 1 when some input was not
-a readable image (the others are still predicted) and 2, without a traceback, on a usage error.
+Prints one line per image and writes predictions.json to the run dir, plus, for tasks that draw their
+results (segmentation: `<stem>_classes.png`, `<stem>_overlay.png`), pictures under predictions/.
+Exits 1 when some input was not a readable image (the others are still predicted) and 2, without a
+traceback, on a usage error.
 """
 
 import json
@@ -12,7 +14,9 @@ from pathlib import Path
 from typing import Any
 
 import hydra
+import numpy as np
 from omegaconf import DictConfig, MissingMandatoryValue
+from PIL import Image
 
 from cvnets.errors import ConfigError, CvnetsError, DataError
 from cvnets.runtime import expand_inputs, load_model, read_image
@@ -39,7 +43,7 @@ def main(cfg: DictConfig) -> None:
 
 
 def predict(cfg: DictConfig) -> int:
-    """Predict every input file, print and save the results; returns how many files could not be read."""
+    """Predict every input file, print and save the results and pictures; returns how many files failed."""
     ckpt_path = Path(str(cfg.ckpt_path))
     if ckpt_path.suffix.lower() != ".onnx":
         raise ConfigError(
@@ -51,8 +55,10 @@ def predict(cfg: DictConfig) -> int:
     model = load_model(ckpt_path)
     files = expand_inputs(str(cfg.input))
 
+    pictures_dir = Path(cfg.pictures_dir)
     predictions: list[dict[str, Any]] = []
     errors: list[dict[str, str]] = []
+    stems: set[str] = set()
     # Read one batch at a time, so memory stays bounded however many files the input names.
     for start in range(0, len(files), batch_size):
         paths, images = [], []
@@ -63,9 +69,14 @@ def predict(cfg: DictConfig) -> int:
             except DataError as exc:
                 print(f"skipped: {exc}", file=sys.stderr)
                 errors.append({"file": str(path), "error": str(exc)})
-        for path, result in zip(paths, model.predict(images, batch_size), strict=True):
+        for path, image, result in zip(paths, images, model.predict(images, batch_size), strict=True):
             print(f"{path}\t{model.summarize(result)}")
-            predictions.append({"file": str(path), **result})
+            # Arrays (a class map) are saved as pictures by `render`; the JSON keeps the rest.
+            record = {"file": str(path), **{k: v for k, v in result.items() if not isinstance(v, np.ndarray)}}
+            pictures = model.render(result, image)
+            if pictures:
+                record["files"] = save_pictures(pictures, pictures_dir / unique_stem(path.stem, stems))
+            predictions.append(record)
 
     output_file = Path(cfg.output_file)
     output_file.parent.mkdir(parents=True, exist_ok=True)
@@ -73,6 +84,27 @@ def predict(cfg: DictConfig) -> int:
     output_file.write_text(json.dumps(report, indent=2) + "\n")
     print(f"{len(predictions)} predicted, {len(errors)} failed; wrote {output_file}")
     return len(errors)
+
+
+def save_pictures(pictures: dict[str, Image.Image], prefix: Path) -> dict[str, str]:
+    """Write each picture as `<prefix>_<name>.png`, lossless so class indices survive; paths by name."""
+    prefix.parent.mkdir(parents=True, exist_ok=True)
+    written = {}
+    for name, picture in pictures.items():
+        file = prefix.with_name(f"{prefix.name}_{name}.png")
+        picture.save(file)
+        written[name] = str(file)
+    return written
+
+
+def unique_stem(stem: str, taken: set[str]) -> str:
+    """`stem`, or `stem_2`, `stem_3`, ... when an earlier input took it (a.jpg, a.png); added to `taken`."""
+    name, number = stem, 1
+    while name in taken:
+        number += 1
+        name = f"{stem}_{number}"
+    taken.add(name)
+    return name
 
 
 if __name__ == "__main__":

@@ -11,3 +11,4 @@ ckpt_path: ???  # a .onnx file written by training or export
 input: ???
 batch_size: 64
 output_file: ${paths.output_dir}/predictions.json
+pictures_dir: ${paths.output_dir}/predictions  # <stem>_<name>.png for tasks that draw results (segmentation)

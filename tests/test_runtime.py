@@ -101,14 +101,17 @@ def gray(tmp_path_factory: pytest.TempPathFactory) -> Exported:
     return export_classifier(tmp_path_factory.mktemp("models") / "gray.onnx", 1, cvnets_metadata(1))
 
 
-@pytest.fixture(scope="module")
-def torchless_env(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
-    """Environment for subprocesses in which `import torch` fails (a sitecustomize installs the block)."""
-    site_dir = tmp_path_factory.mktemp("block_torch")
+def torchless_environment(site_dir: Path) -> dict[str, str]:
+    """Environment for subprocesses in which `import torch` fails (a sitecustomize in site_dir blocks it)."""
     (site_dir / "sitecustomize.py").write_text(BLOCK_TORCH)
     env = {key: value for key, value in os.environ.items() if key != "HYDRA_FULL_ERROR"}
     env["PYTHONPATH"] = os.pathsep.join([str(site_dir), str(REPO_ROOT)])
     return env
+
+
+@pytest.fixture(scope="module")
+def torchless_env(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
+    return torchless_environment(tmp_path_factory.mktemp("block_torch"))
 
 
 def random_image(size: tuple[int, int], mode: str, seed: int) -> Image.Image:
@@ -299,7 +302,9 @@ def test_predict_cli_reports_bad_files_and_predicts_the_rest(
     assert str(run_dir / "predictions.json") in done.stdout
     report = json.loads((run_dir / "predictions.json").read_text())
     assert [Path(p["file"]).name for p in report["predictions"]] == ["a.png", "b.jpg"]
-    assert {"class_index", "class_name", "probability", "probabilities"} <= set(report["predictions"][0])
+    keys = {"file", "class_index", "class_name", "probability", "probabilities"}
+    assert set(report["predictions"][0]) == keys
+    assert not (run_dir / "predictions").exists()  # classification draws no pictures
     assert [Path(e["file"]).name for e in report["errors"]] == ["c.png"]
 
 

@@ -1,18 +1,27 @@
-"""Decoding classification outputs (`probabilities`, (N, C)) into one result dict per image."""
+"""Classification: images resized to the model's input size; `probabilities` (N, C) -> a result per image."""
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from PIL import Image
 
 from cvnets.errors import CvnetsError
+from cvnets.runtime.images import to_array
 from cvnets.runtime.metadata import ModelInfo
 
 OUTPUTS = ("probabilities",)
 
 
-def decode(outputs: Mapping[str, np.ndarray], info: ModelInfo) -> list[dict[str, Any]]:
-    """Top class, its name and probability, and every class's probability, per image."""
+def prepare(image: Image.Image, info: ModelInfo) -> np.ndarray:
+    """The image, whatever its size, resized (bilinear) to the input size the model was trained at."""
+    return to_array(image, info.channels, info.input_size)
+
+
+def decode(
+    outputs: Mapping[str, np.ndarray], info: ModelInfo, sizes: Sequence[tuple[int, int]]
+) -> list[dict[str, Any]]:
+    """Top class, its name and probability, and every class's probability, per image (sizes are unused)."""
     probabilities = outputs["probabilities"]
     if probabilities.ndim != 2 or probabilities.shape[1] != len(info.class_names):
         raise CvnetsError(

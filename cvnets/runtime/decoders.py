@@ -1,24 +1,44 @@
-"""Which decoder turns a task's raw outputs into results: a new task adds a module and one DECODERS line."""
+"""What the runtime does per task: a new task adds a module and one DECODERS line, shared code stays as is."""
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from PIL import Image
 
-from cvnets.runtime import classification
+from cvnets.runtime import classification, segmentation
 from cvnets.runtime.metadata import ModelInfo
 
 
 @dataclass(frozen=True)
 class Decoder:
-    """A task's output decoding: batch outputs -> one result dict per image, and a one-line result summary."""
+    """A task's side of inference: image -> graph input, outputs -> results, a result -> text and pictures.
+
+    Results are JSON data, plus numpy arrays (e.g. a class map) only where `render` draws them as pictures.
+    """
 
     outputs: tuple[str, ...]  # the graph outputs `decode` reads; checked when a model loads
-    decode: Callable[[Mapping[str, np.ndarray], ModelInfo], list[dict[str, Any]]]
-    summarize: Callable[[Mapping[str, Any]], str]
+    # One image -> float32 (channels, H, W) in [0, 1]; images whose arrays have equal shapes share a batch.
+    prepare: Callable[[Image.Image, ModelInfo], np.ndarray]
+    # A batch's outputs and its images' own (H, W) sizes -> one result dict per image.
+    decode: Callable[[Mapping[str, np.ndarray], ModelInfo, Sequence[tuple[int, int]]], list[dict[str, Any]]]
+    summarize: Callable[[Mapping[str, Any]], str]  # a result -> one line of text
+    check: Callable[[ModelInfo], None] | None = None  # raises CvnetsError at load for metadata the task lacks
+    # A result and its input image -> pictures worth saving beside it, by name; None: results are all JSON.
+    render: Callable[[Mapping[str, Any], Image.Image, ModelInfo], dict[str, Image.Image]] | None = None
 
 
 DECODERS: dict[str, Decoder] = {
-    "classification": Decoder(classification.OUTPUTS, classification.decode, classification.summarize),
+    "classification": Decoder(
+        classification.OUTPUTS, classification.prepare, classification.decode, classification.summarize
+    ),
+    "segmentation": Decoder(
+        segmentation.OUTPUTS,
+        segmentation.prepare,
+        segmentation.decode,
+        segmentation.summarize,
+        check=segmentation.check,
+        render=segmentation.render,
+    ),
 }

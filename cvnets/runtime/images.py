@@ -2,7 +2,6 @@
 
 import glob
 import os
-from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -64,19 +63,29 @@ def to_pil(image: ImageLike) -> Image.Image:
     return read_image(image)
 
 
-def to_batch(images: Sequence[Image.Image], size: tuple[int, int], channels: int) -> np.ndarray:
-    """Stack images as a float32 (N, channels, H, W) batch in [0, 1], each resized bilinearly to `size`."""
-    height, width = size
-    arrays = []
-    for image in images:
-        image = _to_8bit(image).convert("L" if channels == 1 else "RGB")
-        if image.size != (width, height):
-            image = image.resize((width, height), Image.Resampling.BILINEAR)
-        array = np.asarray(image, dtype=np.float32) / 255.0
-        arrays.append(array[None] if channels == 1 else array.transpose(2, 0, 1))
-    if not arrays:
-        return np.zeros((0, channels, height, width), dtype=np.float32)
-    return np.stack(arrays)
+def to_array(image: Image.Image, channels: int, size: tuple[int, int] | None = None) -> np.ndarray:
+    """`image` as a float32 (channels, H, W) array in [0, 1], resized bilinearly to `size` (H, W) if given."""
+    image = _to_8bit(image).convert("L" if channels == 1 else "RGB")
+    if size is not None and image.size != (size[1], size[0]):
+        image = image.resize((size[1], size[0]), Image.Resampling.BILINEAR)
+    array = np.asarray(image, dtype=np.float32) / 255.0
+    return array[None] if channels == 1 else array.transpose(2, 0, 1)
+
+
+def to_rgb(image: Image.Image) -> Image.Image:
+    """`image` as 8-bit RGB, scaling 16-bit and float images as `to_array` does; alpha is dropped."""
+    return _to_8bit(image).convert("RGB")
+
+
+def pad_to_multiple(array: np.ndarray, multiple: int) -> np.ndarray:
+    """Pad a (C, H, W) array at the bottom and right so H and W become multiples of `multiple`.
+
+    Edge replication, not zeros, so the padding does not look like a dark object to the model, and
+    not reflection, which would mirror objects near the border and is undefined for 1-pixel images.
+    """
+    height, width = array.shape[1:]
+    pad = ((0, 0), (0, -height % multiple), (0, -width % multiple))
+    return np.pad(array, pad, mode="edge")
 
 
 def _to_8bit(image: Image.Image) -> Image.Image:

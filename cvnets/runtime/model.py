@@ -12,7 +12,7 @@ from PIL import Image
 from cvnets import __version__
 from cvnets.errors import CvnetsError
 from cvnets.runtime.decoders import DECODERS
-from cvnets.runtime.images import ImageLike, to_batch, to_pil
+from cvnets.runtime.images import ImageLike, to_pil
 from cvnets.runtime.metadata import ModelInfo, parse_metadata
 
 INPUT_NAME = "image"
@@ -38,6 +38,8 @@ class OnnxModel:
             raise CvnetsError(
                 f"{info.path}: a {info.task} model needs outputs {missing}, found {self.output_names}"
             )
+        if decoder.check is not None:
+            decoder.check(info)
         self.session = session
         self.info = info
         self.decoder = decoder
@@ -46,9 +48,21 @@ class OnnxModel:
         return f"OnnxModel({str(self.info.path)!r}, task={self.info.task!r})"
 
     def preprocess(self, images: ImageLike | Iterable[ImageLike]) -> np.ndarray:
-        """Images of any size and mode -> float32 (N, channels, H, W) batch in [0, 1] at the input size."""
-        pil_images = [to_pil(image) for image in _as_list(images)]
-        return to_batch(pil_images, self.info.input_size, self.info.channels)
+        """Images of any size and mode -> the float32 (N, channels, H, W) batch in [0, 1] the graph takes.
+
+        H and W are the task's choice (the input size for classification, each image's own size padded
+        to the size multiple for segmentation); images that preprocess to different shapes are an error.
+        """
+        arrays = [self.decoder.prepare(to_pil(image), self.info) for image in _as_list(images)]
+        if not arrays:
+            return np.zeros((0, self.info.channels, *self.info.input_size), dtype=np.float32)
+        shapes = sorted({array.shape for array in arrays})
+        if len(shapes) > 1:
+            raise ValueError(
+                f"these images preprocess to different shapes {shapes}, so they cannot share a batch; "
+                "preprocess them separately, or use predict, which groups them by shape"
+            )
+        return np.stack(arrays)
 
     def run(self, batch: np.ndarray) -> dict[str, np.ndarray]:
         """Run the graph on a preprocessed batch; raw outputs by name."""
@@ -58,19 +72,40 @@ class OnnxModel:
         return dict(zip(self.output_names, values, strict=True))
 
     def predict(self, images: ImageLike | Iterable[ImageLike], batch_size: int = 64) -> list[dict[str, Any]]:
-        """Decoded results, one per image in order, inferring `batch_size` images at a time."""
+        """Decoded results, one per image in order, inferring at most `batch_size` images at a time.
+
+        Images are taken `batch_size` at a time (so memory stays bounded) and those whose preprocessed
+        arrays have the same shape run together.
+        """
         if batch_size < 1:
             raise ValueError(f"batch_size must be at least 1, got {batch_size}")
         items = _as_list(images)
-        results: list[dict[str, Any]] = []
+        results: dict[int, dict[str, Any]] = {}
         for start in range(0, len(items), batch_size):
-            outputs = self.run(self.preprocess(items[start : start + batch_size]))
-            results.extend(self.decoder.decode(outputs, self.info))
-        return results
+            pil_images = [to_pil(image) for image in items[start : start + batch_size]]
+            arrays = [self.decoder.prepare(image, self.info) for image in pil_images]
+            by_shape: dict[tuple[int, ...], list[int]] = {}
+            for index, array in enumerate(arrays):
+                by_shape.setdefault(array.shape, []).append(index)
+            for indices in by_shape.values():
+                outputs = self.run(np.stack([arrays[i] for i in indices]))
+                sizes = [(pil_images[i].height, pil_images[i].width) for i in indices]
+                decoded = self.decoder.decode(outputs, self.info, sizes)
+                results.update((start + i, result) for i, result in zip(indices, decoded, strict=True))
+        return [results[index] for index in range(len(items))]
 
     def summarize(self, result: Mapping[str, Any]) -> str:
         """One line describing a `predict` result, e.g. `cat\\t0.9731` for classification."""
         return self.decoder.summarize(result)
+
+    def render(self, result: Mapping[str, Any], image: ImageLike) -> dict[str, Image.Image]:
+        """Pictures of a `predict` result and its input, by name (`classes`, `overlay` for segmentation).
+
+        Empty for tasks whose results are all JSON, such as classification.
+        """
+        if self.decoder.render is None:
+            return {}
+        return self.decoder.render(result, to_pil(image), self.info)
 
 
 def load_model(path: str | os.PathLike) -> OnnxModel:
