@@ -15,19 +15,22 @@ import tempfile
 import time
 from pathlib import Path
 
-import lightning as L
 import numpy as np
-import onnxruntime as ort
 import torch
 import torch.nn.functional as F
-from lightning.pytorch.loggers import CSVLogger
-from torch.utils.data import DataLoader, TensorDataset
+from torch.utils.data import TensorDataset
 
-from benchmarks.common import machine, median_time, run_train, write_section
-from cvnets.callbacks import ResumeDataPosition, SeedEveryStep
+from benchmarks.common import (
+    framework_throughput,
+    latency,
+    machine,
+    plain_throughput,
+    run_train,
+    table,
+    write_section,
+)
 from cvnets.data.classification import DigitsDataset
 from cvnets.data.datamodule import auto_workers
-from cvnets.data.sampler import EpochShuffleSampler
 from cvnets.data.synthetic.digits import digit_sample
 from cvnets.tasks.classification import ClassificationTask
 
@@ -48,74 +51,11 @@ def make_task() -> ClassificationTask:
     )
 
 
-def loader(dataset, workers: int = WORKERS) -> DataLoader:
-    return DataLoader(
-        dataset,
-        batch_size=BATCH,
-        sampler=EpochShuffleSampler(len(dataset)),
-        num_workers=workers,
-        persistent_workers=workers > 0,
-    )
-
-
-def framework_throughput(tmp: Path) -> float:
-    torch.manual_seed(0)
-    trainer = L.Trainer(
-        accelerator="cpu",
-        devices=1,
-        max_epochs=1,
-        limit_train_batches=STEPS,
-        limit_val_batches=0,
-        deterministic=True,
-        logger=CSVLogger(tmp),
-        enable_checkpointing=False,
-        enable_progress_bar=False,
-        enable_model_summary=False,
-        callbacks=[SeedEveryStep(0), ResumeDataPosition()],
-    )
-    data = loader(DigitsDataset(60000, "train"))
-    t = time.perf_counter()
-    trainer.fit(make_task(), train_dataloaders=data)
-    return STEPS * BATCH / (time.perf_counter() - t)
-
-
-def plain_throughput(dataset, workers: int = WORKERS) -> float:
-    """The loop a PyTorch user writes by hand: same model, optimizer, scheduler and loader."""
-    torch.manual_seed(0)
-    task = make_task()
-    model = task.net.train()
-    opt = torch.optim.AdamW(model.parameters(), lr=0.004, weight_decay=1e-4)
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=0.004, total_steps=STEPS)
-    t = time.perf_counter()
-    for i, (x, y) in enumerate(loader(dataset, workers)):
-        if i == STEPS:
-            break
-        loss = F.cross_entropy(model(x), y)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        sched.step()
-    return STEPS * BATCH / (time.perf_counter() - t)
-
-
 def generator_rate(n: int = 3000) -> float:
     t = time.perf_counter()
     for i in range(n):
         digit_sample(0, "train", i)
     return n / (time.perf_counter() - t)
-
-
-def latency(run_dir: Path) -> dict[str, float]:
-    task = ClassificationTask.from_checkpoint(run_dir / "checkpoints" / "best.ckpt")
-    session = ort.InferenceSession(str(run_dir / "model.onnx"), providers=["CPUExecutionProvider"])
-    out = {}
-    for b, reps in ((1, 500), (64, 100)):
-        x = torch.rand(b, 1, 28, 28)
-        with torch.inference_mode():
-            out[f"torch_b{b}_ms"] = 1e3 * median_time(lambda x=x: task(x), reps)
-        xn = x.numpy()
-        out[f"ort_b{b}_ms"] = 1e3 * median_time(lambda xn=xn: session.run(None, {"image": xn}), reps)
-    return out
 
 
 def main() -> None:
@@ -130,15 +70,17 @@ def main() -> None:
     vals = [json.loads(line) for line in (tmp / "val.jsonl").read_text().splitlines()]
     reach = next((v for v in vals if v["val/accuracy"] >= 0.99), None)
 
-    fw = max(framework_throughput(tmp) for _ in range(2))
-    plain = max(plain_throughput(DigitsDataset(60000, "train")) for _ in range(2))
+    data = DigitsDataset(60000, "train")
+    fw = max(framework_throughput(make_task(), data, BATCH, STEPS, WORKERS, tmp) for _ in range(2))
+    plain = max(plain_throughput(make_task(), data, BATCH, STEPS, WORKERS, F.cross_entropy) for _ in range(2))
     samples = [digit_sample(0, "train", i) for i in range(STEPS * BATCH)]
     images = torch.from_numpy(np.stack([s[0] for s in samples]))[:, None]
     memory = TensorDataset(images, torch.tensor([s[1] for s in samples]))
-    from_memory = plain_throughput(memory)
-    two_workers = plain_throughput(DigitsDataset(60000, "train"), workers=2)
+    from_memory = plain_throughput(make_task(), memory, BATCH, STEPS, WORKERS, F.cross_entropy)
+    two_workers = plain_throughput(make_task(), data, BATCH, STEPS, 2, F.cross_entropy)
     gen = generator_rate()
-    lat = latency(run_dir)
+    best = ClassificationTask.from_checkpoint(run_dir / "checkpoints" / "best.ckpt")
+    lat = latency(best, run_dir / "model.onnx", (1, 28, 28), {1: 500, 64: 100})
 
     rows = [
         (
@@ -174,14 +116,11 @@ def main() -> None:
                 "ORT faster",
             )
         )
-    table = "\n".join(f"| {a} | {b} | {c} |" for a, b, c in rows)
     md = f"""## Classification (digits, LeNet)
 
 Command: `.venv/bin/python -m benchmarks.classification` — {time.strftime("%Y-%m-%d")}, {machine()}.
 
-| measure | result | target |
-| --- | --- | --- |
-{table}
+{table(rows)}
 """
     print(md)
     write_section("classification", md)

@@ -12,14 +12,19 @@ from collections.abc import Callable
 from pathlib import Path
 
 import lightning as L
+import onnxruntime as ort
+import torch
+from lightning.pytorch.loggers import CSVLogger
+from torch.utils.data import DataLoader
+
+from cvnets.callbacks import ResumeDataPosition, SeedEveryStep
+from cvnets.data.sampler import EpochShuffleSampler
 
 REPO = Path(__file__).resolve().parents[1]
 DOC = REPO / "docs" / "BENCHMARKS.md"
 
 
 def machine() -> str:
-    import torch
-
     cpu = platform.processor() or platform.machine()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -35,6 +40,7 @@ def machine() -> str:
 
 
 def median_time(fn: Callable[[], object], repeats: int, warmup: int = 3) -> float:
+    """Median seconds of `fn()` over `repeats` calls after `warmup` calls."""
     for _ in range(warmup):
         fn()
     times = []
@@ -83,3 +89,87 @@ class ValidationTimer(L.Callback):
         row.update(seconds=time.perf_counter() - self.start, step=trainer.global_step)
         with self.path.open("a") as f:
             f.write(json.dumps(row) + "\n")
+
+
+def loader(dataset, batch: int, workers: int) -> DataLoader:
+    return DataLoader(
+        dataset,
+        batch_size=batch,
+        sampler=EpochShuffleSampler(len(dataset)),
+        num_workers=workers,
+        persistent_workers=workers > 0,
+    )
+
+
+def framework_throughput(
+    task: L.LightningModule, dataset, batch: int, steps: int, workers: int, tmp: Path
+) -> float:
+    """Images/s of `steps` training steps through the Trainer with the framework's own callbacks."""
+    import torch
+
+    torch.manual_seed(0)
+    trainer = L.Trainer(
+        accelerator="cpu",
+        devices=1,
+        max_epochs=1,
+        limit_train_batches=steps,
+        limit_val_batches=0,
+        deterministic=True,
+        logger=CSVLogger(tmp),
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        callbacks=[SeedEveryStep(0), ResumeDataPosition()],
+    )
+    t = time.perf_counter()
+    trainer.fit(task, train_dataloaders=loader(dataset, batch, workers))
+    return steps * batch / (time.perf_counter() - t)
+
+
+def plain_throughput(
+    task: L.LightningModule, dataset, batch: int, steps: int, workers: int, loss_fn
+) -> float:
+    """The loop a PyTorch user writes by hand around the task's own network, optimizer and schedule."""
+    import torch
+
+    torch.manual_seed(0)
+    hp = task.hparams
+    fmt = torch.channels_last if hp.get("channels_last") else torch.contiguous_format
+    model = task.net.train().to(memory_format=fmt)
+    opt_kwargs = {k: v for k, v in hp.optimizer.items() if k != "_target_"}
+    opt = torch.optim.AdamW(model.parameters(), **opt_kwargs)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=opt_kwargs["lr"], total_steps=steps)
+    t = time.perf_counter()
+    for i, (x, y) in enumerate(loader(dataset, batch, workers)):
+        if i == steps:
+            break
+        loss = loss_fn(model(x.contiguous(memory_format=fmt)), y)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        sched.step()
+    return steps * batch / (time.perf_counter() - t)
+
+
+def latency(
+    task: L.LightningModule, onnx_path: Path, shape: tuple[int, ...], batches: dict[int, int]
+) -> dict:
+    """Median ms per call of PyTorch eager and ONNX Runtime, per batch size ({batch: repeats})."""
+    import torch
+
+    task = task.eval().to(memory_format=torch.contiguous_format)
+    session = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+    out = {}
+    for b, reps in batches.items():
+        x = torch.rand(b, *shape)
+        with torch.inference_mode():
+            out[f"torch_b{b}_ms"] = 1e3 * median_time(lambda x=x: task(x), reps)
+        xn = x.numpy()
+        out[f"ort_b{b}_ms"] = 1e3 * median_time(lambda xn=xn: session.run(None, {"image": xn}), reps)
+    return out
+
+
+def table(rows: list[tuple[str, str, str]]) -> str:
+    return "| measure | result | target |\n| --- | --- | --- |\n" + "\n".join(
+        f"| {a} | {b} | {c} |" for a, b, c in rows
+    )

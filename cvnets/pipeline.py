@@ -119,17 +119,14 @@ def _stage_metrics(results: list[dict[str, float]], stage: str = "test") -> dict
     return out
 
 
-def export_examples(datamodule: DataModule, batch: int = 8) -> list[torch.Tensor]:
-    """Test images for the export self-check: a batch of 1 and a batch of `batch`."""
+def export_task(task: VisionTask, datamodule: DataModule, path: Path, batch: int = 8) -> Path:
+    """Export with the self-check on test images (the task picks batch and image sizes from them)."""
     ds = datamodule.dataset("test")
-    x = torch.stack([ds[i][0] for i in range(min(batch, len(ds)))])
-    if len(x) < 2:
+    images = torch.stack([ds[i][0] for i in range(min(batch, len(ds)))])
+    if len(images) < 2:
         raise ConfigError("the export check needs at least 2 test samples")
-    return [x[:1], x]
-
-
-def export_task(task: VisionTask, datamodule: DataModule, path: Path) -> Path:
-    diffs = export_onnx(task.cpu().eval().export_spec(export_examples(datamodule)), path)
+    task = task.cpu().eval().to(memory_format=torch.contiguous_format)
+    diffs = export_onnx(task.export_spec(task.export_examples(images)), path)
     log.info("exported %s (ONNX Runtime vs PyTorch max abs diff: %s)", path, diffs)
     return path
 
@@ -206,3 +203,13 @@ def export_checkpoint(cfg: DictConfig) -> Path:
     datamodule = build_datamodule(cfg, dict(task.hparams))
     output = Path(cfg.get("output") or Path(path).with_suffix(".onnx"))
     return export_task(task, datamodule, output)
+
+
+def write_dataset(cfg: DictConfig) -> Path:
+    """Write `cfg.n` samples of the configured synthetic split in the layout `data=folder` reads."""
+    if cfg.n < 1:
+        raise ConfigError(f"n must be >= 1, got {cfg.n}")
+    dataset = build_datamodule(cfg).dataset(cfg.split)
+    if not hasattr(dataset, "write"):
+        raise ConfigError(f"{type(dataset).__name__} cannot be written to disk (it already reads from disk)")
+    return dataset.write(Path(cfg.out), int(cfg.n))

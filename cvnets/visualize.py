@@ -71,3 +71,48 @@ def save_png(image: Image.Image, path: Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     image.save(path)
     return path
+
+
+def palette_for(n: int) -> list[list[int]]:
+    """n distinct colours, black first (background): evenly spaced hues at two brightness levels."""
+    import colorsys
+
+    colours = [[0, 0, 0]]
+    for i in range(1, n):
+        h = ((i - 1) * 0.618034) % 1.0
+        r, g, b = colorsys.hsv_to_rgb(h, 0.85, 1.0 if i % 2 else 0.75)
+        colours.append([round(255 * r), round(255 * g), round(255 * b)])
+    return colours
+
+
+def colourize(class_map: torch.Tensor, palette: Sequence[Sequence[int]]) -> Image.Image:
+    """(H, W) class indices -> RGB picture; indices outside the palette (255 = ignore) are white."""
+    lut = np.full((256, 3), 255, np.uint8)
+    lut[: len(palette)] = np.asarray(palette, np.uint8)
+    return Image.fromarray(lut[class_map.cpu().numpy().astype(np.uint8)])
+
+
+def segmentation_panel(
+    images: torch.Tensor, targets: torch.Tensor, preds: torch.Tensor, class_names: Sequence[str]
+) -> Image.Image:
+    """Rows of input | ground truth | prediction, with a colour legend of the classes below."""
+    palette = palette_for(len(class_names))
+    h, w = images.shape[-2:]
+    pad, legend = 4, 16
+    rows = len(images)
+    height = rows * (h + pad) + pad + 16 + legend * len(class_names)
+    canvas = Image.new("RGB", (3 * w + 4 * pad, height), WHITE)
+    draw = ImageDraw.Draw(canvas)
+    for c, title in enumerate(("input", "ground truth", "prediction")):
+        draw.text((pad + c * (w + pad), 2), title, fill=(0, 0, 0))
+    for r in range(rows):
+        y = 16 + pad + r * (h + pad)
+        pics = (to_pil(images[r]), colourize(targets[r], palette), colourize(preds[r], palette))
+        for c, pic in enumerate(pics):
+            canvas.paste(pic, (pad + c * (w + pad), y))
+    y0 = 16 + pad + rows * (h + pad)
+    for i, name in enumerate(class_names):
+        y = y0 + i * legend
+        draw.rectangle((pad, y, pad + 12, y + 12), fill=tuple(palette[i]), outline=(0, 0, 0))
+        draw.text((pad + 18, y), f"{i}: {name}", fill=(0, 0, 0))
+    return canvas

@@ -3,6 +3,9 @@
 defaults:
   - override /trainer: smoke
 
+trainer:
+  max_epochs: 1  # also over what a task config sets
+
 data:
   num_workers: 0
   batch_size: 16

@@ -7,6 +7,10 @@ defaults:
 task_name: classification
 headline: accuracy   # logged as val/accuracy and test/accuracy; selects the best checkpoint
 headline_mode: max
+folder:  # what data=folder reads for this task
+  dataset: cvnets.data.classification.ImageFolderDataset
+  image_size: 28
+  channels: 1
 
 module:
   _target_: cvnets.tasks.classification.ClassificationTask

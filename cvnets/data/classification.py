@@ -3,7 +3,9 @@
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
 import torch
+from PIL import Image
 from torch.utils.data import Dataset
 
 from cvnets.data.formats.images import in_split, list_images, load_image, split_root
@@ -49,6 +51,15 @@ class DigitsDataset(Dataset):
     def __getitem__(self, i: int) -> tuple[torch.Tensor, int]:
         image, label = digit_sample(self.seed, self.split, i, self.image_size[0])
         return torch.from_numpy(image)[None], self._index[label]
+
+    def write(self, root: Path, n: int) -> Path:
+        """Write the first n samples as the ImageFolder that ImageFolderDataset reads (root/<class>/*.png)."""
+        for i in range(min(n, self.size)):
+            image, label = digit_sample(self.seed, self.split, i, self.image_size[0])
+            folder = root / CLASS_NAMES[label]
+            folder.mkdir(parents=True, exist_ok=True)
+            Image.fromarray((image * 255).round().astype(np.uint8)).save(folder / f"{self.split}_{i:06d}.png")
+        return root
 
 
 class ImageFolderDataset(Dataset):

@@ -54,6 +54,7 @@ class VisionTask(L.LightningModule):
         mean: list[float],
         std: list[float],
         scheduler: dict | None = None,
+        channels_last: bool = False,
     ) -> None:
         super().__init__()
         self.save_hyperparameters()
@@ -75,6 +76,21 @@ class VisionTask(L.LightningModule):
 
     def step(self, batch: Any, stage: str) -> torch.Tensor:
         raise NotImplementedError
+
+    def _memory_format(self) -> torch.memory_format:
+        return torch.channels_last if self.hparams.channels_last else torch.contiguous_format
+
+    def on_fit_start(self) -> None:
+        # channels_last (NHWC) lets oneDNN run convolutions much faster on CPUs; exports stay NCHW.
+        self.to(memory_format=self._memory_format())
+
+    on_test_start = on_validation_start = on_fit_start
+
+    def transfer_batch_to_device(self, batch: Any, device: torch.device, dataloader_idx: int) -> Any:
+        batch = super().transfer_batch_to_device(batch, device, dataloader_idx)
+        if self.hparams.channels_last and isinstance(batch, list | tuple):
+            batch = [batch[0].contiguous(memory_format=torch.channels_last), *batch[1:]]
+        return batch
 
     def training_step(self, batch: Any, batch_idx: int) -> torch.Tensor:
         loss = self.step(batch, "train")
@@ -116,6 +132,10 @@ class VisionTask(L.LightningModule):
             "cvnets.input_channels": str(self.hparams.in_channels),
             "cvnets.version": __version__,
         }
+
+    def export_examples(self, images: torch.Tensor) -> list[torch.Tensor]:
+        """Inputs for the export self-check, from a few test images: batch 1 and batch > 1."""
+        return [images[:1], images]
 
     def export_spec(self, examples: list[torch.Tensor]) -> ExportSpec:
         raise NotImplementedError

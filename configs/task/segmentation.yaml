@@ -1,0 +1,30 @@
+# @package _global_
+# Semantic segmentation: procedural shape scenes, U-Net, mIoU pooled over the split.
+defaults:
+  - override /data: scenes
+  - override /model: unet
+
+task_name: segmentation
+headline: miou   # logged as val/miou and test/miou; selects the best checkpoint
+headline_mode: max
+folder:  # what data=folder reads for this task
+  dataset: cvnets.data.segmentation.SegmentationFolderDataset
+  image_size: 128
+  channels: 3
+
+trainer:
+  max_epochs: 6
+
+module:
+  _target_: cvnets.tasks.segmentation.SegmentationTask
+  dice_weight: 0.5
+  channels_last: true  # NHWC: faster convolutions on CPU (and most GPUs)
+  optimizer:
+    _target_: torch.optim.AdamW
+    lr: 0.003
+    weight_decay: 0.0001
+  scheduler:
+    _target_: torch.optim.lr_scheduler.OneCycleLR
+    max_lr: ${module.optimizer.lr}
+    pct_start: 0.1
+    interval: step

@@ -1,0 +1,98 @@
+"""U-Net (Ronneberger et al., 2015): an encoder-decoder with skip connections, for dense prediction."""
+
+import torch
+from torch import nn
+
+from cvnets.errors import ConfigError
+
+NORMS = ("batch", "group", "instance", "none")
+UPSAMPLING = ("transpose", "bilinear")
+
+
+def _norm(kind: str, channels: int) -> nn.Module:
+    if kind == "batch":
+        return nn.BatchNorm2d(channels)
+    if kind == "group":
+        return nn.GroupNorm(min(8, channels), channels)
+    if kind == "instance":
+        return nn.InstanceNorm2d(channels, affine=True)
+    return nn.Identity()
+
+
+class DoubleConv(nn.Sequential):
+    """(3x3 conv -> norm -> ReLU) twice."""
+
+    def __init__(self, cin: int, cout: int, norm: str) -> None:
+        bias = norm == "none"
+        super().__init__(
+            nn.Conv2d(cin, cout, 3, padding=1, bias=bias),
+            _norm(norm, cout),
+            nn.ReLU(inplace=True),
+            nn.Conv2d(cout, cout, 3, padding=1, bias=bias),
+            _norm(norm, cout),
+            nn.ReLU(inplace=True),
+        )
+
+
+class Up(nn.Module):
+    """Upsample x2, concatenate the encoder's skip feature, DoubleConv."""
+
+    def __init__(self, cin: int, cskip: int, cout: int, mode: str, norm: str) -> None:
+        super().__init__()
+        if mode == "transpose":
+            self.up = nn.ConvTranspose2d(cin, cin // 2, 2, stride=2)
+        else:  # bilinear: cheaper, no checkerboard artefacts; a 1x1 conv halves the channels
+            self.up = nn.Sequential(
+                nn.Upsample(scale_factor=2, mode="bilinear", align_corners=False), nn.Conv2d(cin, cin // 2, 1)
+            )
+        self.conv = DoubleConv(cin // 2 + cskip, cout, norm)
+
+    def forward(self, x: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
+        return self.conv(torch.cat([self.up(x), skip], dim=1))
+
+
+class UNet(nn.Module):
+    """`depth` poolings; widths base_width * 2**level. Input H and W must divide by 2**depth."""
+
+    def __init__(
+        self,
+        in_channels: int = 3,
+        num_classes: int = 2,
+        depth: int = 4,
+        base_width: int = 16,
+        upsampling: str = "bilinear",
+        norm: str = "batch",
+    ) -> None:
+        super().__init__()
+        if not isinstance(depth, int) or not 1 <= depth <= 6:
+            raise ConfigError(f"model.depth must be an integer in 1..6, got {depth!r}")
+        if not isinstance(base_width, int) or base_width < 4:
+            raise ConfigError(f"model.base_width must be an integer >= 4, got {base_width!r}")
+        if upsampling not in UPSAMPLING:
+            raise ConfigError(f"model.upsampling must be one of {UPSAMPLING}, got {upsampling!r}")
+        if norm not in NORMS:
+            raise ConfigError(f"model.norm must be one of {NORMS}, got {norm!r}")
+        self.size_multiple = self.min_size = 2**depth
+        widths = [base_width * 2**i for i in range(depth + 1)]
+        self.stem = DoubleConv(in_channels, widths[0], norm)
+        self.down = nn.ModuleList(
+            nn.Sequential(nn.MaxPool2d(2), DoubleConv(widths[i], widths[i + 1], norm)) for i in range(depth)
+        )
+        self.up = nn.ModuleList(
+            Up(widths[i + 1], widths[i], widths[i], upsampling, norm) for i in reversed(range(depth))
+        )
+        self.head = nn.Conv2d(widths[0], num_classes, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h, w = x.shape[-2:]
+        if not torch.jit.is_tracing() and (h % self.size_multiple or w % self.size_multiple):
+            raise ConfigError(
+                f"UNet input {h}x{w}: height and width must be multiples of {self.size_multiple} (2**depth)"
+            )
+        skips = [self.stem(x)]
+        for down in self.down:
+            skips.append(down(skips[-1]))
+        x = skips.pop()
+        for up in self.up:
+            x = up(x, skips.pop())
+        return self.head(x)
