@@ -14,6 +14,8 @@ ckpt_path: ???
 metrics_file: ${paths.output_dir}/metrics.json
 # A folder without a test/ subfolder is evaluated whole.
 eval_split: all
+trainer:
+  precision: 32-true  # score exactly what the checkpoint or ONNX file computes
 hydra:
   run:
     dir: ${paths.output_root}/${task_name}/eval_${now:%Y-%m-%d}_${now:%H-%M-%S}

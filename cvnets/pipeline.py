@@ -140,6 +140,13 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     datamodule = build_datamodule(cfg)
     task = build_task(cfg, **data_shape(datamodule))
     ckpt_path = resolve_ckpt_path(cfg.get("ckpt_path"), cfg)
+    stale = sorted((out / "checkpoints").glob("*.ckpt"))
+    if stale and ckpt_path is None and os.environ.get("LOCAL_RANK", "0") == "0":
+        # Lightning would silently resume from them; a rerun in a used dir must say what it wants.
+        raise ConfigError(
+            f"run dir {out} already has checkpoints ({', '.join(p.name for p in stale)}): resume with "
+            f"ckpt_path={stale[-1]} or train into a new hydra.run.dir"
+        )
     trainer = build_trainer(cfg, task)
     try:
         trainer.fit(task, datamodule=datamodule, ckpt_path=ckpt_path)

@@ -72,6 +72,8 @@ def test_unet_sizes():
         net(torch.rand(1, 3, 42, 48))
     with pytest.raises(ConfigError, match=r"model\.upsampling"):
         UNet(upsampling="nearest")
+    half = UNet(3, 4, depth=2, base_width=8, stem_stride=2, upsampling="transpose")
+    assert half.size_multiple == 8 and half(torch.rand(1, 3, 24, 40)).shape == (1, 4, 24, 40)
 
 
 def test_training_at_a_size_the_unet_cannot_take_fails_first(tmp_path):
@@ -83,7 +85,7 @@ def test_training_at_a_size_the_unet_cannot_take_fails_first(tmp_path):
         root=tmp_path,
         check=False,
     )
-    assert proc.returncode == 2 and "must divide by 8" in proc.stderr
+    assert proc.returncode == 2 and "must divide by 16" in proc.stderr
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,7 @@ scene:  # difficulty knobs (cvnets.data.synthetic.scenes.SceneConfig)
 train:
   _target_: cvnets.data.segmentation.ShapeScenesDataset
   split: train
-  size: 4000
+  size: 8000
   seed: ${seed}
   image_size: ${data.image_size}
   scene: ${data.scene}

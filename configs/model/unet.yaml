@@ -4,3 +4,4 @@ depth: 4
 base_width: 16
 upsampling: bilinear   # or transpose
 norm: batch            # batch, group, instance, none
+stem_stride: 2         # 2: run at half resolution, logits upsampled x2 (~4x less compute); 1: full

@@ -13,11 +13,12 @@ folder:  # what data=folder reads for this task
   channels: 3
 
 trainer:
-  max_epochs: 6
+  max_epochs: 4
+  precision: bf16-mixed  # autocast: ~2.5x faster on this CPU (and on recent GPUs); weights and export stay fp32
 
 module:
   _target_: cvnets.tasks.segmentation.SegmentationTask
-  dice_weight: 0.5
+  dice_weight: 0.0  # > 0 adds a soft Dice term (helps rare classes; costs ~30% more per step on CPU)
   channels_last: true  # NHWC: faster convolutions on CPU (and most GPUs)
   optimizer:
     _target_: torch.optim.AdamW

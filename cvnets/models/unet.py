@@ -52,7 +52,11 @@ class Up(nn.Module):
 
 
 class UNet(nn.Module):
-    """`depth` poolings; widths base_width * 2**level. Input H and W must divide by 2**depth."""
+    """`depth` poolings; widths base_width * 2**level. Input H and W must divide by `size_multiple`.
+
+    `stem_stride=2` runs the network at half resolution (a strided first conv, logits upsampled x2 at the
+    end): about 4x less compute, for objects that are not a few pixels thin.
+    """
 
     def __init__(
         self,
@@ -62,6 +66,7 @@ class UNet(nn.Module):
         base_width: int = 16,
         upsampling: str = "bilinear",
         norm: str = "batch",
+        stem_stride: int = 1,
     ) -> None:
         super().__init__()
         if not isinstance(depth, int) or not 1 <= depth <= 6:
@@ -72,9 +77,14 @@ class UNet(nn.Module):
             raise ConfigError(f"model.upsampling must be one of {UPSAMPLING}, got {upsampling!r}")
         if norm not in NORMS:
             raise ConfigError(f"model.norm must be one of {NORMS}, got {norm!r}")
-        self.size_multiple = self.min_size = 2**depth
+        if stem_stride not in (1, 2):
+            raise ConfigError(f"model.stem_stride must be 1 or 2, got {stem_stride!r}")
+        self.size_multiple = self.min_size = stem_stride * 2**depth
         widths = [base_width * 2**i for i in range(depth + 1)]
         self.stem = DoubleConv(in_channels, widths[0], norm)
+        if stem_stride == 2:
+            self.stem[0].stride = (2, 2)
+        self.stem_stride = stem_stride
         self.down = nn.ModuleList(
             nn.Sequential(nn.MaxPool2d(2), DoubleConv(widths[i], widths[i + 1], norm)) for i in range(depth)
         )
@@ -87,7 +97,7 @@ class UNet(nn.Module):
         h, w = x.shape[-2:]
         if not torch.jit.is_tracing() and (h % self.size_multiple or w % self.size_multiple):
             raise ConfigError(
-                f"UNet input {h}x{w}: height and width must be multiples of {self.size_multiple} (2**depth)"
+                f"UNet input {h}x{w}: height and width must be multiples of {self.size_multiple}"
             )
         skips = [self.stem(x)]
         for down in self.down:
@@ -95,4 +105,7 @@ class UNet(nn.Module):
         x = skips.pop()
         for up in self.up:
             x = up(x, skips.pop())
-        return self.head(x)
+        logits = self.head(x)
+        if self.stem_stride == 2:
+            logits = nn.functional.interpolate(logits, scale_factor=2.0, mode="bilinear", align_corners=False)
+        return logits

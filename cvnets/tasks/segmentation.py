@@ -8,14 +8,14 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
-from torchmetrics.classification import MulticlassAccuracy, MulticlassJaccardIndex
+from torchmetrics.classification import MulticlassJaccardIndex
 
 from cvnets.data.segmentation import IGNORE_INDEX
 from cvnets.errors import CvnetsError
 from cvnets.tasks.base import ExportSpec, VisionTask
 from cvnets.visualize import palette_for, save_png, segmentation_panel
 
-STAGES = ("train", "val", "test")
+STAGES = ("val", "test")  # per-pixel metrics on every training batch would cost more than the step itself
 MIN_AGREEMENT = 0.9999  # fraction of pixels whose class ONNX Runtime and PyTorch must agree on
 
 
@@ -57,11 +57,9 @@ class SegmentationTask(VisionTask):
         if dice_weight < 0:
             raise CvnetsError(f"module.dice_weight must be >= 0, got {dice_weight}")
         n = len(self.class_names)
+        # One confusion matrix per stage, pooled over the split: per-class IoU and pixel accuracy both read it.
         self.iou = nn.ModuleDict(
             {f"{s}_": MulticlassJaccardIndex(n, average="none", ignore_index=IGNORE_INDEX) for s in STAGES}
-        )
-        self.pixel_accuracy = nn.ModuleDict(
-            {f"{s}_": MulticlassAccuracy(n, average="micro", ignore_index=IGNORE_INDEX) for s in STAGES}
         )
 
     def step(self, batch: Any, stage: str) -> torch.Tensor:
@@ -72,23 +70,20 @@ class SegmentationTask(VisionTask):
             loss = loss + self.hparams.dice_weight * dice_loss(logits, y)
         on_step = stage == "train"
         self.log(f"{stage}/loss", loss, on_step=on_step, on_epoch=True, prog_bar=on_step)
-        pred = logits.argmax(1)
-        self.iou[f"{stage}_"].update(pred, y)
-        self.pixel_accuracy[f"{stage}_"].update(pred, y)
+        if stage in STAGES:
+            self.iou[f"{stage}_"].update(logits.argmax(1), y)
         return loss
 
     def _log_epoch(self, stage: str) -> None:
-        iou = self.iou[f"{stage}_"].compute()
+        metric = self.iou[f"{stage}_"]
+        iou = metric.compute()  # synced across processes; `confmat` below is then the pooled matrix
+        confmat = metric.confmat
         self.log(f"{stage}/miou", iou.mean(), prog_bar=True)
-        self.log(f"{stage}/pixel_accuracy", self.pixel_accuracy[f"{stage}_"].compute())
+        self.log(f"{stage}/pixel_accuracy", confmat.diag().sum() / confmat.sum().clamp_min(1))
         if stage == "test":
             for name, value in zip(self.class_names, iou, strict=True):
                 self.log(f"test/iou_{name}", value)
-        self.iou[f"{stage}_"].reset()
-        self.pixel_accuracy[f"{stage}_"].reset()
-
-    def on_train_epoch_end(self) -> None:
-        self._log_epoch("train")
+        metric.reset()
 
     def on_validation_epoch_end(self) -> None:
         self._log_epoch("val")
