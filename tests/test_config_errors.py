@@ -52,4 +52,6 @@ def test_non_finite_loss_stops_training(tmp_path):
 def test_a_used_run_dir_is_not_silently_resumed(tmp_path):
     run_entry("train.py", *SMOKE, "export=false", f"hydra.run.dir={tmp_path}/run", root=tmp_path)
     again = run_entry("train.py", *SMOKE, f"hydra.run.dir={tmp_path}/run", root=tmp_path, check=False)
-    assert again.returncode == 2 and "already has checkpoints" in again.stderr and "ckpt_path=" in again.stderr
+    assert (
+        again.returncode == 2 and "already has checkpoints" in again.stderr and "ckpt_path=" in again.stderr
+    )

@@ -7,9 +7,10 @@ mean: [0.5, 0.5, 0.5]
 std: [0.25, 0.25, 0.25]
 scene:  # difficulty knobs (cvnets.data.synthetic.scenes.SceneConfig)
   min_objects: 1
-  max_objects: 6
-  min_scale: 0.15
-  max_scale: 0.45
+  max_objects: 5
+  min_scale: 0.2     # object extent as a fraction of min(H, W)
+  max_scale: 0.5
+  max_overlap: 0.5   # how deeply objects may overlap (0 = never)
   texture_strength: 1.0
   clutter: 0.5
   lighting: 0.3

@@ -15,7 +15,7 @@ from cvnets.errors import CvnetsError
 from cvnets.tasks.base import ExportSpec, VisionTask
 from cvnets.visualize import palette_for, save_png, segmentation_panel
 
-STAGES = ("val", "test")  # per-pixel metrics on every training batch would cost more than the step itself
+STAGES = ("val", "test")  # per-pixel metrics on every training batch would cost more than the step
 MIN_AGREEMENT = 0.9999  # fraction of pixels whose class ONNX Runtime and PyTorch must agree on
 
 
@@ -57,7 +57,7 @@ class SegmentationTask(VisionTask):
         if dice_weight < 0:
             raise CvnetsError(f"module.dice_weight must be >= 0, got {dice_weight}")
         n = len(self.class_names)
-        # One confusion matrix per stage, pooled over the split: per-class IoU and pixel accuracy both read it.
+        # One confusion matrix per stage, pooled over the split: per-class IoU and pixel accuracy read it.
         self.iou = nn.ModuleDict(
             {f"{s}_": MulticlassJaccardIndex(n, average="none", ignore_index=IGNORE_INDEX) for s in STAGES}
         )

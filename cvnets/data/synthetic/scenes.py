@@ -3,11 +3,14 @@
 Shared by segmentation (class map), detection (boxes from the visible masks) and background subtraction
 (objects moving over one static background). The pieces compose:
 
-    bg = random_background(rng, cfg)                       # float32 (H, W, 3), lighting-free
-    specs = [random_object(rng, cfg, background=bg) ...]    # ObjectSpec: class, geometry, appearance
-    scene = compose(bg, specs, cfg, rng)                   # paint in list order, light, add noise
+    bg = random_background(rng, cfg)                      # float32 (H, W, 3), lighting-free
+    specs = []
+    for _ in range(n):                                    # ObjectSpec: class, geometry, appearance
+        specs.append(random_object(rng, cfg, background=bg, others=specs))
+    scene = compose(bg, specs, cfg, rng)                  # paint in list order, light, add noise
 
-and a video is `compose` again with `dataclasses.replace(spec, center=(x, y))` and a fixed `Lighting`.
+which is `render_scene`; a video is `compose` again per frame with specs moved by
+`dataclasses.replace(spec, center=(x, y))` and one fixed `Lighting` (see `random_lighting`).
 
 Rendering. Every shape is a signed distance (pixels, negative inside) evaluated on the pixel centres of
 its own bounding square only; polygons are stacks of half-planes (one broadcast op), the star is folded
@@ -19,12 +22,15 @@ half-pixel rim). Objects are painted bottom to top; the instance map keeps the t
 and masks, boxes and the class map all come from it, so occluded parts are never labelled and a fully
 occluded object is dropped.
 
-Speed: ~1 ms per default 128x128 scene on one core (textures are outer products or separable value noise,
-pixel noise is a random crop of a fixed Gaussian bank).
+Speed: ~1.4 ms per default 128x128 scene on one core. Only pure numpy, and few calls: textures are outer
+products or separable value noise (all octaves in one product), pixel noise is a random crop of a fixed
+Gaussian bank, images are channel-first inside.
 """
 
 from __future__ import annotations
 
+import bisect
+import colorsys
 import functools
 import math
 from collections.abc import Sequence
@@ -56,13 +62,15 @@ class SceneConfig:
 
     size: tuple[int, int] = (128, 128)  # (H, W)
     min_objects: int = 1
-    max_objects: int = 6
-    min_scale: float = 0.15  # object extent (circumscribed diameter) as a fraction of min(H, W)
-    max_scale: float = 0.45
+    max_objects: int = 5
+    min_scale: float = 0.2  # object extent (circumscribed diameter) as a fraction of min(H, W)
+    max_scale: float = 0.5
     texture_strength: float = 1.0  # 0 = flat backgrounds/objects, 1 = full textures
     clutter: float = 0.5  # background busyness: octaves, blended layers, soft distractor blobs (class 0)
     lighting: float = 0.3  # strength of the global lighting change
     noise: float = 0.02  # pixel noise std
+    max_overlap: float = 0.5  # how deep two objects' circumscribed discs may overlap, as a fraction of the
+    # smaller one's diameter (0 = never touch, 1 = anywhere); best of 8 tries when the scene is crowded
 
     def __post_init__(self) -> None:
         size = tuple(self.size)
@@ -86,7 +94,7 @@ class SceneConfig:
             raise ValueError(
                 f"min_scale must be <= max_scale, got min_scale={self.min_scale}, max_scale={self.max_scale}"
             )
-        for name in ("texture_strength", "clutter", "lighting", "noise"):
+        for name in ("texture_strength", "clutter", "lighting", "noise", "max_overlap"):
             v = getattr(self, name)
             if not 0.0 <= v <= 1.0:
                 raise ValueError(f"{name} must be in [0, 1], got {v!r}")
@@ -133,16 +141,38 @@ class Texture:
 def _lerp_matrix(coord: np.ndarray, origin: float, inv_cell, size, base, total: int) -> np.ndarray:
     """(n, total) smoothstep interpolation weights of coordinates into the lattice nodes of all octaves."""
     t = (coord - np.float32(origin))[None, :] * inv_cell[:, None]  # (octaves, n) lattice positions
-    np.clip(t, 0.0, size[:, None], out=t)
+    _clip(t, 0.0, size[:, None])
     i = t.astype(np.intp)
     f = t - i
     f = f * f * (3.0 - 2.0 * f)
     i += base[:, None]
     w = np.zeros((len(coord), total), np.float32)
-    r = np.broadcast_to(np.arange(len(coord)), i.shape)
+    r = np.arange(len(coord))[None, :]
     w[r, i] = 1.0 - f
     w[r, i + 1] = f
     return w
+
+
+def _clip(a: np.ndarray, lo, hi) -> np.ndarray:
+    """In-place clip with plain ufuncs (np.clip's Python wrapper costs more than the work on small arrays)."""
+    np.maximum(a, lo, out=a)
+    return np.minimum(a, hi, out=a)
+
+
+def _matmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a @ b in row blocks small enough that OpenBLAS runs each on one thread: it threads larger small
+    products, which then run several times slower (far worse when the cores are busy, as in training)."""
+    m, k = a.shape
+    rows = max(1, _GEMM_BLOCK // max(1, k * b.shape[1]))
+    if rows >= m:
+        return a @ b
+    nb = -(-m // rows)
+    if nb * rows != m:
+        a = np.concatenate([a, np.zeros((nb * rows - m, k), a.dtype)])
+    return (a.reshape(nb, rows, k) @ b).reshape(nb * rows, -1)[:m]
+
+
+_GEMM_BLOCK = 200_000  # multiply-adds per block; OpenBLAS threaded 128x44 @ 44x128 here, not 128x30 @ 30x128
 
 
 def _field(tex: Texture, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
@@ -150,8 +180,8 @@ def _field(tex: Texture, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
     p = tex.params
     if tex.kind == "noise":  # value noise, all octaves in one product with a block-diagonal lattice
         lat, inv_cell, rows, row0, cols, col0 = tex.arrays
-        t = _lerp_matrix(ys, p[1], inv_cell, rows, row0, lat.shape[0]) @ lat
-        t = t @ _lerp_matrix(xs, p[0], inv_cell, cols, col0, lat.shape[1]).T
+        t = _matmul(_lerp_matrix(ys, p[1], inv_cell, rows, row0, lat.shape[0]), lat)
+        t = _matmul(t, _lerp_matrix(xs, p[0], inv_cell, cols, col0, lat.shape[1]).T)
         t += 0.5
     elif tex.kind == "linear":  # params: direction / span (x, y), offset / span
         t = (p[0] * xs)[None, :] + (p[1] * ys + (0.5 - p[2]))[:, None]
@@ -172,7 +202,7 @@ def _field(tex: Texture, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         t += 0.5
     else:
         raise ValueError(f"unknown texture kind {tex.kind!r}")
-    return np.clip(t, 0.0, 1.0, out=t)
+    return _clip(t, 0.0, 1.0)
 
 
 def _paint(tex: Texture, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
@@ -187,14 +217,15 @@ def _paint(tex: Texture, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
 
 def _hsv(rng: np.random.Generator, n: int, sat: tuple[float, float], val: tuple[float, float]) -> np.ndarray:
     """n random colours, float32 (n, 3), uniform hue, saturation and value in the given ranges."""
-    u = rng.random((3, n), dtype=np.float32)
-    s = (sat[0] + (sat[1] - sat[0]) * u[1])[:, None]
-    v = (val[0] + (val[1] - val[0]) * u[2])[:, None]
-    k = (u[0][:, None] * 6.0 + _HSV_SHIFT) % 6.0
-    return v - (v * s) * np.clip(np.minimum(k, 4.0 - k), 0.0, 1.0)
-
-
-_HSV_SHIFT = np.array([5.0, 3.0, 1.0], np.float32)
+    u = rng.random(3 * n).tolist()
+    ds, dv = sat[1] - sat[0], val[1] - val[0]
+    return np.array(
+        [
+            colorsys.hsv_to_rgb(h, sat[0] + ds * s, val[0] + dv * v)
+            for h, s, v in zip(*[iter(u)] * 3, strict=True)
+        ],
+        np.float32,
+    )
 
 
 def random_texture(
@@ -214,56 +245,73 @@ def random_texture(
     colors = np.asarray(colors, np.float32)
     if kind == "flat":
         return Texture(kind, colors)
+    u = rng.random(5).tolist()
     if kind == "noise":
-        cell = side * rng.uniform(0.2, 0.6)
-        ox, oy = x0 - cell * rng.random(), y0 - cell * rng.random()
-        amps = 0.55 ** np.arange(octaves)
-        amps *= rng.uniform(2.0, 3.2) / amps.sum()  # contrast: the centred sum spans roughly [-0.5, 0.5]
-        cells = cell / 2.0 ** np.arange(octaves)
-        rows = ((y1 - oy) / cells).astype(np.intp) + 3
-        cols = ((x1 - ox) / cells).astype(np.intp) + 3
-        row0, col0 = np.cumsum(rows) - rows, np.cumsum(cols) - cols
-        lat = np.zeros((rows.sum(), cols.sum()), np.float32)
+        cell = side * (0.2 + 0.4 * u[0])
+        ox, oy = x0 - cell * u[1], y0 - cell * u[2]
+        amps = [0.55**o for o in range(octaves)]
+        gain = (2.0 + 1.2 * u[3]) / sum(amps)  # contrast: the centred sum spans roughly [-0.5, 0.5]
+        cells = [cell / 2.0**o for o in range(octaves)]
+        rows = [int((y1 - oy) / c) + 3 for c in cells]
+        cols = [int((x1 - ox) / c) + 3 for c in cells]
+        lat = np.zeros((sum(rows), sum(cols)), np.float32)
+        vals = rng.random(sum(r * c for r, c in zip(rows, cols, strict=True)), dtype=np.float32)
+        vals -= 0.5
+        r0 = c0 = n0 = 0
         for o in range(octaves):
-            block = rng.random((rows[o], cols[o]), dtype=np.float32) - 0.5
-            lat[row0[o] : row0[o] + rows[o], col0[o] : col0[o] + cols[o]] = block * np.float32(amps[o])
-        f32 = np.float32
-        arrays = (lat, (1.0 / cells).astype(f32), (rows - 1.001).astype(f32), row0, (cols - 1.001).astype(f32), col0)
+            n = rows[o] * cols[o]
+            np.multiply(
+                vals[n0 : n0 + n].reshape(rows[o], cols[o]),
+                amps[o] * gain,
+                out=lat[r0 : r0 + rows[o], c0 : c0 + cols[o]],
+            )
+            r0, c0, n0 = r0 + rows[o], c0 + cols[o], n0 + n
+        f32, ip = np.float32, np.intp
+        arrays = (
+            lat,
+            np.array([1.0 / c for c in cells], f32),
+            np.array(rows, f32) - 1.001,
+            np.cumsum([0, *rows[:-1]], dtype=ip),
+            np.array(cols, f32) - 1.001,
+            np.cumsum([0, *cols[:-1]], dtype=ip),
+        )
         return Texture(kind, colors, (ox, oy), arrays)
-    theta = rng.uniform(0.0, 2.0 * math.pi)
+    theta = 2.0 * math.pi * u[0]
     c, s = math.cos(theta), math.sin(theta)
     if kind == "linear":
-        span = math.hypot(x1 - x0, y1 - y0) * rng.uniform(0.6, 1.4)
+        span = math.hypot(x1 - x0, y1 - y0) * (0.6 + 0.8 * u[1])
         mid = (c * (x0 + x1) + s * (y0 + y1)) / 2.0
         return Texture(kind, colors, (c / span, s / span, mid / span))
     if kind == "radial":
-        cx, cy = rng.uniform(x0, x1), rng.uniform(y0, y1)
-        return Texture(kind, colors, (cx, cy, 1.0 / (side * rng.uniform(0.4, 1.2))))
-    k = 2.0 * math.pi / (side * rng.uniform(0.12, 0.4))
-    sharp = rng.uniform(1.0, 2.0)
+        cx, cy = x0 + (x1 - x0) * u[1], y0 + (y1 - y0) * u[2]
+        return Texture(kind, colors, (cx, cy, 1.0 / (side * (0.4 + 0.8 * u[3]))))
+    k = 2.0 * math.pi / (side * (0.12 + 0.28 * u[1]))
+    sharp = 1.0 + u[2]
     if kind == "stripes":
-        return Texture(kind, colors, (k * c, k * s, rng.uniform(0.0, 2.0 * math.pi), sharp))
+        return Texture(kind, colors, (k * c, k * s, 2.0 * math.pi * u[3], sharp))
     if kind == "checker":
-        ph = rng.uniform(0.0, 2.0 * math.pi, 2).tolist()
-        return Texture(kind, colors, (k * c, k * s, -k * s, k * c, ph[0], ph[1], sharp))
+        return Texture(
+            kind, colors, (k * c, k * s, -k * s, k * c, 2.0 * math.pi * u[3], 2.0 * math.pi * u[4], sharp)
+        )
     raise ValueError(f"unknown texture kind {kind!r}")
 
 
 _BG_KINDS = ("noise", "linear", "radial", "stripes", "checker")
-_BG_CUM = np.cumsum([0.35, 0.15, 0.1, 0.2, 0.2])
+_BG_CUM = (0.35, 0.5, 0.6, 0.8, 1.0)
 _OBJ_KINDS = ("noise", "linear", "stripes", "checker")
-_OBJ_CUM = np.cumsum([0.35, 0.25, 0.2, 0.2])
+_OBJ_CUM = (0.35, 0.6, 0.8, 1.0)
 
 
 def _bg_texture(rng: np.random.Generator, cfg: SceneConfig, extent: tuple[float, float, float, float]):
     """A random background layer texture; texture_strength scales its colour contrast."""
-    kind = _BG_KINDS[int(np.searchsorted(_BG_CUM, rng.random() * _BG_CUM[-1]))]
+    kind = _BG_KINDS[bisect.bisect(_BG_CUM, rng.random())]
     cols = _hsv(rng, 2, (0.0, 0.8), (0.15, 0.95))
     cols[1] = cols[0] + (cols[1] - cols[0]) * cfg.texture_strength
     return random_texture(rng, kind, extent, cols, octaves=1 + round(3 * cfg.clutter * rng.random()))
 
 
 def _background_chw(rng: np.random.Generator, cfg: SceneConfig) -> np.ndarray:
+    """random_background, channel-first (3, H, W)."""
     h, w = cfg.size
     xs, ys = np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32)
     extent = (0.0, 0.0, float(w), float(h))
@@ -276,7 +324,7 @@ def _background_chw(rng: np.random.Generator, cfg: SceneConfig) -> np.ndarray:
         layer -= img
         layer *= alpha
         img += layer
-    for _ in range(rng.poisson(5.0 * cfg.clutter)):
+    for _ in range(rng.poisson(3.0 * cfg.clutter)):
         _blob(rng, img, cfg)
     return img
 
@@ -292,28 +340,32 @@ def random_background(rng: np.random.Generator, cfg: SceneConfig = SceneConfig()
 
 
 def _blob(rng: np.random.Generator, img: np.ndarray, cfg: SceneConfig) -> None:
-    """Paint one soft, irregular distractor blob (class 0) in place: three merged Gaussians."""
+    """Paint one distractor blob (class 0) in place: a lumpy, soft-edged, translucent splotch.
+
+    Four Gaussians of different sizes scattered over about its radius, thresholded softly: the outline is
+    irregular and the edge ramps over a few pixels, so it never reads as a crisp geometric shape.
+    """
     h, w = cfg.size
-    u = rng.random(13).tolist()
-    r = min(h, w) * (0.03 + 0.08 * u[0])
+    u = rng.random(16).tolist()
+    r = min(h, w) * (0.04 + 0.08 * u[0])
     cx, cy = u[1] * w, u[2] * h
-    opacity = 0.35 + 0.5 * u[3]
+    opacity = 0.3 + 0.45 * u[3]
     col = _hsv(rng, 1, (0.0, 0.9), (0.1, 1.0))[0][:, None, None]
-    x0, x1 = max(0, int(cx - 2.5 * r)), min(w, int(cx + 2.5 * r) + 1)
-    y0, y1 = max(0, int(cy - 2.5 * r)), min(h, int(cy + 2.5 * r) + 1)
+    x0, x1 = max(0, int(cx - 2.0 * r)), min(w, int(cx + 2.0 * r) + 1)
+    y0, y1 = max(0, int(cy - 2.0 * r)), min(h, int(cy + 2.0 * r) + 1)
     if x0 >= x1 or y0 >= y1:
         return
     xs = np.arange(x0, x1, dtype=np.float32)
     ys = np.arange(y0, y1, dtype=np.float32)
     a = None
-    for j in range(3):
+    for j in range(4):
         bx, by = cx + (u[4 + 3 * j] - 0.5) * 1.6 * r, cy + (u[5 + 3 * j] - 0.5) * 1.6 * r
-        k = -1.0 / (r * (0.5 + 0.6 * u[6 + 3 * j])) ** 2
+        k = -1.0 / (r * (0.3 + 0.5 * u[6 + 3 * j])) ** 2
         g = np.exp(k * (ys - by) ** 2)[:, None] * np.exp(k * (xs - bx) ** 2)
         a = g if a is None else a + g
-    a -= 0.35
-    a *= 2.0
-    np.clip(a, 0.0, 1.0, out=a)
+    a -= 0.3
+    a *= 1.5
+    _clip(a, 0.0, 1.0)
     a *= a * (3.0 - 2.0 * a) * opacity
     reg = img[:, y0:y1, x0:x1]
     reg += a * (col - reg)
@@ -331,13 +383,14 @@ class ObjectSpec:
     radius: float  # circumscribed radius in pixels (half the extent)
     aspect: float  # (0, 1]: squash of the shape along its local second axis
     angle: float  # rotation in radians
-    param: float = 0.0  # star: inner/outer radius ratio; cross: arm half-width / arm half-length
+    param: float = 0.0  # star: inner/outer radius ratio; cross: arm half-width / half-length; 0 = default
     color: np.ndarray = field(default_factory=lambda: np.full(3, 0.5, np.float32))  # float32 (3,)
     texture: Texture | None = None  # in the object's frame (origin at its centre); None = flat `color`
     shading: tuple[float, float] = (0.0, 0.0)  # brightness slope (x, y) per radius: mild directional light
 
 
 _ASPECT = {1: (0.6, 1.0), 2: (0.65, 1.0), 3: (0.5, 1.0), 4: (0.85, 1.0), 5: (0.8, 1.0)}
+_DEFAULT_PARAM = {4: STAR_INNER_RATIO, 5: 0.3}
 
 
 def random_object(
@@ -347,35 +400,55 @@ def random_object(
     background: np.ndarray | None = None,
     others: Sequence[ObjectSpec] = (),
 ) -> ObjectSpec:
-    """A random object (class uniform unless given), centred at least 0.6 radius inside the frame.
+    """A random object (class uniform unless given), centred at least 0.75 radius inside the frame and
+    overlapping the `others` (already placed) at most as cfg.max_overlap says.
 
     With `background` (H, W, 3) its colour is chosen to stand out from the background under it; it also
     avoids the colours of overlapping `others`, so touching objects stay separable.
     """
     h, w = cfg.size
-    if class_index is None:
-        class_index = int(rng.integers(1, NUM_CLASSES))
-    elif not 1 <= class_index < NUM_CLASSES:
+    if class_index is not None and not 1 <= class_index < NUM_CLASSES:
         raise ValueError(f"class_index must be in [1, {NUM_CLASSES - 1}], got {class_index!r}")
-    u = rng.random(9).tolist()
+    u = rng.random(10).tolist()
+    if class_index is None:
+        class_index = min(1 + int(u[9] * (NUM_CLASSES - 1)), NUM_CLASSES - 1)
     radius = 0.5 * min(h, w) * (cfg.min_scale + (cfg.max_scale - cfg.min_scale) * u[0])
-    m = 0.6 * radius
-    center = (m + (w - 2 * m) * u[1], m + (h - 2 * m) * u[2])
+    center = _place(rng, cfg, radius, others)
     lo, hi = _ASPECT[class_index]
     aspect = lo + (hi - lo) * u[3]
     angle = 2.0 * math.pi * u[4]
-    param = {4: STAR_INNER_RATIO + 0.06 * (u[5] - 0.5), 5: 0.24 + 0.1 * u[5]}.get(class_index, 0.0)
+    param = {4: STAR_INNER_RATIO + 0.06 * (u[5] - 0.5), 5: 0.27 + 0.08 * u[5]}.get(class_index, 0.0)
     shading = (0.3 * (u[6] - 0.5), 0.3 * (u[7] - 0.5))
     color = _pick_color(rng, cfg, center, radius, background, others)
     texture = None
     if u[8] < 0.6 * cfg.texture_strength:
-        kind = _OBJ_KINDS[int(np.searchsorted(_OBJ_CUM, rng.random() * _OBJ_CUM[-1]))]
+        kind = _OBJ_KINDS[bisect.bisect(_OBJ_CUM, rng.random())]
         other = _hsv(rng, 1, (0.2, 1.0), (0.2, 1.0))[0]
-        mix = rng.uniform(0.25, 0.6) * cfg.texture_strength
+        mix = rng.uniform(0.2, 0.5) * cfg.texture_strength
         cols = np.stack([color, color + (other - color) * np.float32(mix)])
         ext = (-radius - 2.0, -radius - 2.0, radius + 2.0, radius + 2.0)
         texture = random_texture(rng, kind, ext, cols, octaves=2)
     return ObjectSpec(class_index, center, radius, aspect, angle, param, color, texture, shading)
+
+
+def _place(rng: np.random.Generator, cfg: SceneConfig, radius: float, others: Sequence[ObjectSpec]):
+    """A centre at least 0.75 radius inside the frame whose disc overlaps the others' at most as deep as
+    cfg.max_overlap allows; the least overlapping of 8 candidates if none does."""
+    h, w = cfg.size
+    m = 0.75 * radius
+    u = rng.random(16).tolist()
+    best, best_excess = (0.0, 0.0), math.inf
+    for k in range(8):
+        cx, cy = m + (w - 2 * m) * u[2 * k], m + (h - 2 * m) * u[2 * k + 1]
+        excess = 0.0
+        for o in others:
+            depth = radius + o.radius - math.hypot(cx - o.center[0], cy - o.center[1])
+            excess = max(excess, depth - cfg.max_overlap * 2.0 * min(radius, o.radius))
+        if excess <= 0.0:
+            return cx, cy
+        if excess < best_excess:
+            best, best_excess = (cx, cy), excess
+    return best
 
 
 def _pick_color(rng, cfg, center, radius, background, others) -> np.ndarray:
@@ -390,7 +463,7 @@ def _pick_color(rng, cfg, center, radius, background, others) -> np.ndarray:
     y0, y1 = max(0, int(cy - r)), min(h, int(cy + r) + 1)
     x0, x1 = max(0, int(cx - r)), min(w, int(cx + r) + 1)
     step = max(1, int(r / 5))
-    under = background[y0:y1:step, x0:x1:step].reshape(-1, 3)
+    under = np.moveaxis(background, 2, 0)[:, y0:y1:step, x0:x1:step].reshape(3, -1).T
     cn = (cands * cands).sum(1)
     d2 = ((under * under).sum(1)[None, :] + cn[:, None]) - 2.0 * (cands @ under.T)
     score = (d2 < 0.25**2).mean(1)
@@ -418,7 +491,7 @@ def _half_planes(spec: ObjectSpec) -> tuple[np.ndarray, np.ndarray, int]:
             scale = r / math.hypot(1.0, a)
             off = np.array([1.0, 1.0, a, a]) * scale
         else:  # cross: two bars, arm half-width `param`, vertical arm length `aspect`
-            q = spec.param
+            q = spec.param or _DEFAULT_PARAM[5]
             scale = r / math.hypot(1.0, q)
             off = np.array([1.0, 1.0, q, q, q, q, a, a]) * scale
         nrm = _BOX_NORMALS[: len(off)]
@@ -461,7 +534,7 @@ def _signed_distance(spec: ObjectSpec, dx: np.ndarray, dy: np.ndarray) -> np.nda
         np.mod(ang, 2.0 * sector, out=ang)
         ang -= sector
         np.abs(ang, out=ang)
-        r, ri = spec.radius, spec.radius * spec.param
+        r, ri = spec.radius, spec.radius * (spec.param or _DEFAULT_PARAM[4])
         ex, ey = ri * math.cos(sector) - r, ri * math.sin(sector)  # tip -> inner vertex
         n = math.hypot(ex, ey)
         nx, ny = ey / n, -ex / n  # outward normal of that edge
@@ -478,16 +551,19 @@ def _signed_distance(spec: ObjectSpec, dx: np.ndarray, dy: np.ndarray) -> np.nda
     return sd.reshape(-1, per, len(dy), len(dx)).max(1).min(0)  # union of convex pieces
 
 
-def _draw(img: np.ndarray, ids: np.ndarray, label: int, spec: ObjectSpec) -> None:
-    """Paint one object into img (3, H, W) in place and write `label` into ids where it covers pixel
-    centres. Opacity is anti-aliased but only inside that mask: clip(0.5 - distance, 0.5, 1)."""
+def _draw(
+    img: np.ndarray, ids: np.ndarray, classes: np.ndarray, label: int, spec: ObjectSpec
+) -> tuple[int, int, int, int] | None:
+    """Paint one object into img (3, H, W) in place; write `label` into ids and its class into classes
+    where it covers pixel centres. Opacity is anti-aliased only inside that mask: clip(0.5 - sd, 0.5, 1).
+    Returns the region (y0, y1, x0, x1) it may cover, None when that is outside the frame."""
     h, w = ids.shape
     cx, cy = spec.center
     r = spec.radius
     x0, x1 = max(0, math.floor(cx - r - 1.0)), min(w, math.ceil(cx + r + 2.0))
     y0, y1 = max(0, math.floor(cy - r - 1.0)), min(h, math.ceil(cy + r + 2.0))
     if x0 >= x1 or y0 >= y1:
-        return
+        return None
     dx = np.arange(x0, x1, dtype=np.float32) - np.float32(cx)
     dy = np.arange(y0, y1, dtype=np.float32) - np.float32(cy)
     sd = _signed_distance(spec, dx, dy)
@@ -506,6 +582,8 @@ def _draw(img: np.ndarray, ids: np.ndarray, label: int, spec: ObjectSpec) -> Non
     col *= alpha
     reg += col
     np.copyto(ids[y0:y1, x0:x1], label, where=mask)
+    np.copyto(classes[y0:y1, x0:x1], spec.class_index, where=mask)
+    return y0, y1, x0, x1
 
 
 # ----------------------------------------------------------------------------------- lighting and compose
@@ -538,31 +616,30 @@ def random_lighting(rng: np.random.Generator, cfg: SceneConfig = SceneConfig()) 
     )
 
 
-def _light_chw(img: np.ndarray, light: Lighting) -> np.ndarray:
-    """Lighting applied to a (3, H, W) image, unclipped; a new array."""
+def _light(img: np.ndarray, light: Lighting, out: np.ndarray | None = None) -> np.ndarray:
+    """Apply the lighting to a (3, H, W) image *in place* (the last step may write to `out`), unclipped.
+
+    ((x - 0.5) * contrast + 0.5 + brightness) * gain * illumination = (x * scale + offset) * illumination.
+    """
     h, w = img.shape[1:]
     gain = np.asarray(light.gain, np.float32)
-    scale = (light.contrast * gain)[:, None, None]
+    img *= (light.contrast * gain)[:, None, None]
     offset = ((0.5 * (1.0 - light.contrast) + light.brightness) * gain)[:, None, None]
     gx, gy = light.gradient
-    if gx or gy:
-        illum = ((gx / w) * np.arange(w, dtype=np.float32) + (1.0 - 0.5 * gx - 0.5 * gy))[None, :] + (
-            (gy / h) * np.arange(h, dtype=np.float32)
-        )[:, None]
-        out = img * illum
-        out *= scale
-        out += illum * offset
-    else:
-        out = img * scale
-        out += offset
-    return out
+    if not (gx or gy):
+        return np.add(img, offset, out=img if out is None else out)
+    img += offset
+    illum = ((gx / w) * np.arange(w, dtype=np.float32) + (1.0 - 0.5 * gx - 0.5 * gy))[None, :] + (
+        (gy / h) * np.arange(h, dtype=np.float32)
+    )[:, None]
+    return np.multiply(img, illum, out=img if out is None else out)
 
 
 def apply_lighting(img: np.ndarray, light: Lighting) -> np.ndarray:
     """A new float32 (H, W, 3) image with the lighting applied to img (H, W, 3), clipped to [0, 1]."""
-    out = _light_chw(np.ascontiguousarray(np.moveaxis(img, 2, 0), np.float32), light)
-    np.clip(out, 0.0, 1.0, out=out)
-    return np.stack((out[0], out[1], out[2]), axis=2)
+    out = np.empty(img.shape, np.float32)
+    _light(np.array(np.moveaxis(img, 2, 0), np.float32, order="C"), light, out=np.moveaxis(out, 2, 0))
+    return np.clip(out, 0.0, 1.0, out=out)
 
 
 @functools.cache
@@ -587,42 +664,54 @@ def compose(
     h, w = cfg.size
     if background.shape != (h, w, 3):
         raise ValueError(f"background must have shape {(h, w, 3)} (cfg.size + RGB), got {background.shape}")
-    return _compose_chw(np.ascontiguousarray(np.moveaxis(background, 2, 0), np.float32), objects, cfg, rng, lighting)
+    bg = np.array(np.moveaxis(background, 2, 0), np.float32, order="C")  # a copy: lit in place
+    return _compose_chw(bg, objects, cfg, rng, lighting)
 
 
 def _compose_chw(bg, objects, cfg, rng, lighting) -> Scene:
+    """compose() on a channel-first background that it may overwrite; outputs are written channel-last
+    through transposed views (a transpose for free)."""
     h, w = cfg.size
     img = bg.copy()
     ids = np.zeros((h, w), np.uint8 if len(objects) < 255 else np.uint16)
-    for i, spec in enumerate(objects):
-        _draw(img, ids, i + 1, spec)
+    class_map = np.zeros((h, w), np.uint8)
+    regions = [_draw(img, ids, class_map, i + 1, spec) for i, spec in enumerate(objects)]
     light = random_lighting(rng, cfg) if lighting is None else lighting
-    image = np.empty((h, w, 3), np.float32)  # written through a channel-first view: a free transpose
-    lit = _light_chw(img, light)
+    image = np.empty((h, w, 3), np.float32)
     if cfg.noise > 0:
+        _light(img, light)
         if h <= _BANK_SIZE and w <= _BANK_SIZE:
-            oy, ox = int(rng.integers(0, _BANK_SIZE - h + 1)), int(rng.integers(0, _BANK_SIZE - w + 1))
+            u = rng.random(2).tolist()
+            oy, ox = int(u[0] * (_BANK_SIZE - h + 1)), int(u[1] * (_BANK_SIZE - w + 1))
             noise = _noise_bank()[:, oy : oy + h, ox : ox + w] * np.float32(cfg.noise)
         else:
             noise = rng.standard_normal((3, h, w), dtype=np.float32) * np.float32(cfg.noise)
-        np.add(lit, noise, out=image.transpose(2, 0, 1))
+        np.add(img, noise, out=image.transpose(2, 0, 1))
     else:
-        np.copyto(image.transpose(2, 0, 1), lit)
+        _light(img, light, out=image.transpose(2, 0, 1))
     np.clip(image, 0.0, 1.0, out=image)
     background = np.empty((h, w, 3), np.float32)
-    np.copyto(background.transpose(2, 0, 1), _light_chw(bg, light))
+    _light(bg, light, out=background.transpose(2, 0, 1))  # bg is ours (a copy made by the caller)
     np.clip(background, 0.0, 1.0, out=background)
 
-    lut = np.zeros(len(objects) + 1, np.uint8)
-    lut[1:] = [o.class_index for o in objects]
-    class_map = lut[ids]
-    present = np.bincount(ids.ravel(), minlength=len(objects) + 1)
     visible = []
-    for i in np.flatnonzero(present[1:]).tolist():
-        mask = ids == i + 1
-        rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
-        box = (float(cols[0]), float(rows[0]), float(cols[-1] + 1), float(rows[-1] + 1))
-        visible.append(SceneObject(int(objects[i].class_index), mask, box))
+    for i, (spec, reg) in enumerate(zip(objects, regions, strict=True)):
+        if reg is None:
+            continue
+        y0, y1, x0, x1 = reg
+        sub = ids[y0:y1, x0:x1] == i + 1
+        rows = np.flatnonzero(sub.any(1))
+        if len(rows):  # else fully occluded
+            cols = np.flatnonzero(sub.any(0))
+            mask = np.zeros((h, w), bool)
+            mask[y0:y1, x0:x1] = sub
+            box = (
+                float(x0 + cols[0]),
+                float(y0 + rows[0]),
+                float(x0 + cols[-1] + 1),
+                float(y0 + rows[-1] + 1),
+            )
+            visible.append(SceneObject(int(spec.class_index), mask, box))
     return Scene(image, class_map, visible, background)
 
 
@@ -630,10 +719,10 @@ def render_scene(rng: np.random.Generator, cfg: SceneConfig = SceneConfig()) -> 
     """A random scene from `rng`: background, uniform(min_objects, max_objects) objects (the count before
     occlusion drops hidden ones), lighting and noise."""
     bg = _background_chw(rng, cfg)
-    bg_hwc = np.stack((bg[0], bg[1], bg[2]), axis=2)  # for colour picking
+    bg_view = np.moveaxis(bg, 0, 2)  # (H, W, 3) view, no copy
     specs: list[ObjectSpec] = []
     for _ in range(int(rng.integers(cfg.min_objects, cfg.max_objects + 1))):
-        specs.append(random_object(rng, cfg, background=bg_hwc, others=specs))
+        specs.append(random_object(rng, cfg, background=bg_view, others=specs))
     return _compose_chw(bg, specs, cfg, rng, None)
 
 
