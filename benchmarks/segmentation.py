@@ -31,7 +31,7 @@ from cvnets.data.synthetic.scenes import scene_sample
 from cvnets.tasks.segmentation import SegmentationTask
 
 STEPS = 40
-PEER = ("hydra.searchpath=[file://benchmarks/configs]", "model=smp_unet")
+PEER = ("hydra.searchpath=[file://benchmarks/configs]", "model=smp_unet", "export=false")
 
 
 def timed_run(name: str, tmp: Path, *overrides: str) -> dict:
