@@ -1,5 +1,6 @@
 """Pictures written to a run dir: labelled sample grids and confusion matrices (PIL only)."""
 
+import colorsys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -75,8 +76,6 @@ def save_png(image: Image.Image, path: Path) -> Path:
 
 def palette_for(n: int) -> list[list[int]]:
     """n distinct colours, black first (background): evenly spaced hues at two brightness levels."""
-    import colorsys
-
     colours = [[0, 0, 0]]
     for i in range(1, n):
         h = ((i - 1) * 0.618034) % 1.0

@@ -2,6 +2,7 @@
 the export contract and loading from a checkpoint without the Trainer."""
 
 import inspect
+import json
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -123,8 +124,6 @@ class VisionTask(L.LightningModule):
 
     def base_metadata(self) -> dict[str, str]:
         """ONNX metadata every task writes; tasks add their own keys."""
-        import json
-
         return {
             "cvnets.task": self.task_name,
             "cvnets.class_names": json.dumps(self.class_names),

@@ -1,5 +1,6 @@
 """Semantic segmentation: cross-entropy (+ Dice), dataset-pooled IoU, logits + class map on export."""
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -104,8 +105,6 @@ class SegmentationTask(VisionTask):
             agree = float((torch_out[1] == ort_out[1]).mean())
             if agree < MIN_AGREEMENT:
                 raise CvnetsError(f"ONNX export check failed: class maps agree on {agree:.4%} of pixels")
-
-        import json
 
         dims = {0: "batch", 2: "height", 3: "width"}
         return ExportSpec(
