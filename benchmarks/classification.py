@@ -7,10 +7,18 @@
    with the same model, data loader, optimizer and batch size.
 3. ONNX Runtime against PyTorch eager latency at batch 1 and 64.
 4. Data generation against what training consumes: raw generator rate, and the plain loop fed from memory.
+5. Transfer to real handwriting: scikit-learn's 1,797 real digits (benchmarks/real_digits.py, MNIST-framed),
+   scored by `eval.py data=folder` on the default model's ONNX file, overall and per class, with the
+   confusion matrix picture; `predict.py`'s runtime on the same digits inverted, small and off-centre on a
+   page, and unevenly lit; an ablation of the generator's sources of variety (two seeds each, since one
+   seed's real accuracy moves by about 0.01); `model=resnet` measured the same way. Needs `.[bench]`.
 """
 
 import json
 import os
+import shutil
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -20,7 +28,9 @@ import torch
 import torch.nn.functional as F
 from torch.utils.data import TensorDataset
 
+from benchmarks import real_digits
 from benchmarks.common import (
+    REPO,
     framework_throughput,
     latency,
     machine,
@@ -35,6 +45,20 @@ from cvnets.data.synthetic.digits import digit_sample
 from cvnets.tasks.classification import ClassificationTask
 
 BATCH, STEPS = 128, 250  # the default config's batch size
+SEEDS = (42, 43)  # 42 is the default config's
+# (what is switched off, overrides): each trains the default run with one source of variety removed
+ABLATIONS = (
+    ("nothing (the default generator)", ()),
+    ("writing styles: only the first per class", ("data.handwriting.styles=false",)),
+    ("slant, aspect and rotation", ("data.handwriting.slant=false",)),
+    ("elastic warp", ("data.handwriting.elastic=false",)),
+    ("pen pressure (strokes thin and thicken)", ("data.handwriting.pressure=false",)),
+    ("wide pens (max width 1.5 -> 1.05 px)", ("data.handwriting.max_width=1.05",)),
+    ("coarse scans", ("data.handwriting.lowres=0",)),
+    ("framing spread (16 px, centred)", ("data.handwriting.framing=false",)),
+    ("wide pens and coarse scans", ("data.handwriting.max_width=1.05", "data.handwriting.lowres=0")),
+)
+DOCS_IMAGES = REPO / "docs" / "images"
 WORKERS = auto_workers()  # the default config's loader processes on this machine
 
 
@@ -56,6 +80,115 @@ def generator_rate(n: int = 3000) -> float:
     for i in range(n):
         digit_sample(0, "train", i)
     return n / (time.perf_counter() - t)
+
+
+def eval_real(model: Path, root: Path, out: Path) -> dict:
+    """`eval.py` on the real digits folder: metrics (accuracy, accuracy_<digit>), pictures in `out`."""
+    metrics = out / "metrics.json"
+    subprocess.run(
+        [
+            sys.executable,
+            str(REPO / "eval.py"),
+            "task=classification",
+            f"ckpt_path={model}",
+            "data=folder",
+            f"data.root={root}",
+            f"metrics_file={metrics}",
+            f"hydra.run.dir={out}",
+        ],
+        check=True,
+        cwd=REPO,
+    )
+    return json.loads(metrics.read_text())
+
+
+def runtime_forms(model: Path) -> dict[str, float]:
+    """Accuracy of the torch-free runtime (what predict.py runs) on the real digits in each form."""
+    from cvnets.runtime import load_model
+
+    onnx = load_model(model)
+    images, labels = real_digits.sklearn_digits()
+    rng = np.random.default_rng(0)
+    forms: dict[str, list[np.ndarray]] = {"as framed": list(images)}
+    for image in images:
+        for name, form in real_digits.other_forms(image, rng).items():
+            forms.setdefault(name, []).append(form)
+    return {
+        name: float(np.mean([r["class_index"] for r in onnx.predict(batch)] == labels))
+        for name, batch in forms.items()
+    }
+
+
+def transfer(tmp: Path, default_run: Path) -> str:
+    """Section 5: the default model and every ablation scored on the real digits."""
+    root = real_digits.write(tmp / "sklearn_digits")
+    real = eval_real(default_run / "model.onnx", root, default_run / "real")
+    DOCS_IMAGES.mkdir(parents=True, exist_ok=True)
+    shutil.copy(default_run / "real" / "confusion_matrix.png", DOCS_IMAGES / "digits_sklearn_confusion.png")
+    forms = runtime_forms(default_run / "model.onnx")
+    per_class = ", ".join(f"{d}: {real[f'accuracy_{d}']:.3f}" for d in range(10))
+    rows = [
+        (
+            "scikit-learn digits (1,797 real, 43 writers), `eval.py data=folder`",
+            f"{real['accuracy']:.4f}",
+            ">= 0.95",
+        ),
+        ("  per class", per_class, ""),
+    ]
+    rows += [(f"  runtime (`predict.py`), {name}", f"{acc:.4f}", "") for name, acc in forms.items()]
+
+    ablation = []
+    for label, overrides in ABLATIONS:
+        synth, sk = [], []
+        for seed in SEEDS:
+            run = tmp / f"ablation_{len(ablation)}_{seed}"
+            if not overrides and seed == SEEDS[0]:
+                run = default_run  # the default run itself
+            else:
+                run_train("task=classification", f"seed={seed}", *overrides, run_dir=run)
+            synth.append(json.loads((run / "metrics.json").read_text())["accuracy"])
+            sk.append(eval_real(run / "model.onnx", root, run / "real")["accuracy"])
+        ablation.append((label, synth, sk))
+    base = np.mean(ablation[0][2])
+    lines = [
+        "| switched off | synthetic test | real digits (seeds "
+        + ", ".join(map(str, SEEDS))
+        + ") | mean | change |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for label, synth, sk in ablation:
+        change = "" if label == ABLATIONS[0][0] else f"{np.mean(sk) - base:+.4f}"
+        seeds = ", ".join(f"{a:.4f}" for a in sk)
+        lines.append(f"| {label} | {np.mean(synth):.4f} | {seeds} | {np.mean(sk):.4f} | {change} |")
+
+    resnet_run = tmp / "resnet"
+    resnet_wall = run_train("experiment=digits_resnet", run_dir=resnet_run)
+    resnet_synth = json.loads((resnet_run / "metrics.json").read_text())["accuracy"]
+    resnet_real = eval_real(resnet_run / "model.onnx", root, resnet_run / "real")
+    resnet_rows = [
+        ("`experiment=digits_resnet` (model=resnet): wall time", f"{resnet_wall:.0f} s", "<= 180 s"),
+        ("  synthetic test accuracy", f"{resnet_synth:.4f}", ">= 0.990"),
+        ("  scikit-learn digits", f"{resnet_real['accuracy']:.4f}", ">= 0.95"),
+        ("  per class", ", ".join(f"{d}: {resnet_real[f'accuracy_{d}']:.3f}" for d in range(10)), ""),
+    ]
+    return f"""### Transfer to real handwriting
+
+Trained on procedural digits only; scored on scikit-learn's real digits, MNIST-framed
+(`python -m benchmarks.real_digits DIR` writes them; nothing trains on them).
+
+{table(rows)}
+
+Confusion matrix of the default model on them (rows: truth): `docs/images/digits_sklearn_confusion.png`.
+
+![confusion matrix on real digits](images/digits_sklearn_confusion.png)
+
+Ablation: the default run with one source of variety of the generator switched off
+(`data.handwriting.*`), two seeds each:
+
+{chr(10).join(lines)}
+
+{table(resnet_rows)}
+"""
 
 
 def main() -> None:
@@ -116,12 +249,14 @@ def main() -> None:
                 "ORT faster",
             )
         )
+    transfer_md = transfer(tmp, run_dir)
     md = f"""## Classification (digits, LeNet)
 
 Command: `.venv/bin/python -m benchmarks.classification` — {time.strftime("%Y-%m-%d")}, {machine()}.
 
 {table(rows)}
-"""
+
+{transfer_md}"""
     print(md)
     write_section("classification", md)
     (tmp / "results.json").write_text(json.dumps({"rows": rows, "latency": lat}, indent=2))

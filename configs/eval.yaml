@@ -14,6 +14,7 @@ seed: 42
 ckpt_path: null  # a .ckpt or .onnx; or, for tasks with classical methods, method=NAME instead
 method: null
 metrics_file: ${paths.output_dir}/metrics.json
+pictures: true  # the task's pictures of the test data (predictions, confusion matrix) in the run dir
 # A folder without a test/ subfolder is evaluated whole.
 eval_split: all
 trainer:

@@ -210,11 +210,11 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
     """Test metrics of a checkpoint or ONNX model, or of a classical method (`method=NAME`, for tasks that
     have some), on the task's test split (or a folder)."""
     method = cfg.get("method")
+    with open_dict(cfg):  # evaluation reads the test split only
+        cfg.data.train = cfg.data.val = None
     if method:
         if cfg.get("ckpt_path"):
             raise ConfigError(f"give ckpt_path or method, not both (got method={method})")
-        with open_dict(cfg):  # evaluation reads the test split only
-            cfg.data.train = cfg.data.val = None
         datamodule = build_datamodule(cfg)
         task = build_task(cfg, **data_shape(datamodule))
         task.use_method(str(method))
@@ -224,6 +224,8 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
     trainer = instantiate(cfg.trainer, logger=False, callbacks=[])
     metrics = _stage_metrics(trainer.test(task, datamodule=datamodule))
     _write_json(metrics, Path(cfg.metrics_file))
+    if not method and cfg.get("pictures", True) and trainer.is_global_zero:
+        task.save_pictures(Path(cfg.paths.output_dir), datamodule)  # e.g. predictions, confusion matrix
     return metrics
 
 

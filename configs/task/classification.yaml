@@ -15,6 +15,7 @@ folder:  # what data=folder reads for this task
 module:
   _target_: cvnets.tasks.classification.ClassificationTask
   label_smoothing: 0.0
+  framing: ${oc.select:data.framing,resize}  # how predict.py turns an image into the input: digit (MNIST framing) or resize
   optimizer:
     _target_: torch.optim.AdamW
     lr: 0.004

@@ -1,7 +1,8 @@
 """Datasets of the classification task: procedural digits and an ImageFolder on disk."""
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -9,7 +10,7 @@ from PIL import Image
 from torch.utils.data import Dataset
 
 from cvnets.data.formats.images import in_split, list_images, load_image, split_root
-from cvnets.data.synthetic.digits import CLASS_NAMES, digit_sample
+from cvnets.data.synthetic.digits import CLASS_NAMES, Handwriting, digit_sample
 from cvnets.errors import ConfigError, DataError
 
 
@@ -24,7 +25,10 @@ def _check_classes(model_classes: Sequence[str] | None, data_classes: Sequence[s
 
 
 class DigitsDataset(Dataset):
-    """Handwriting-like digits generated on the fly: item i of a split is fixed by (seed, split, i)."""
+    """Handwriting-like digits generated on the fly: item i of a split is fixed by (seed, split, i).
+
+    `handwriting` sets the generator's sources of variety (cvnets.data.synthetic.digits.Handwriting).
+    """
 
     channels = 1
 
@@ -35,9 +39,19 @@ class DigitsDataset(Dataset):
         seed: int = 0,
         image_size: int = 28,
         class_names: Sequence[str] | None = None,
+        handwriting: Mapping[str, Any] | None = None,
     ) -> None:
         if size < 1:
             raise ConfigError(f"digits dataset size must be >= 1, got {size}")
+        unknown = sorted(set(handwriting or {}) - set(Handwriting.names()))
+        if unknown:
+            raise ConfigError(
+                f"data.handwriting: unknown keys {unknown}; valid: {', '.join(Handwriting.names())}"
+            )
+        try:
+            self.style = Handwriting(**(handwriting or {}))
+        except (TypeError, ValueError) as exc:
+            raise ConfigError(f"data.handwriting: {exc}") from exc
         if image_size < 8:
             raise ConfigError(f"data.image_size must be >= 8 for digits, got {image_size}")
         self.size, self.split, self.seed = size, split, seed
@@ -49,13 +63,13 @@ class DigitsDataset(Dataset):
         return self.size
 
     def __getitem__(self, i: int) -> tuple[torch.Tensor, int]:
-        image, label = digit_sample(self.seed, self.split, i, self.image_size[0])
+        image, label = digit_sample(self.seed, self.split, i, self.image_size[0], self.style)
         return torch.from_numpy(image)[None], self._index[label]
 
     def write(self, root: Path, n: int) -> Path:
         """Write the first n samples as the ImageFolder that ImageFolderDataset reads (root/<class>/*.png)."""
         for i in range(min(n, self.size)):
-            image, label = digit_sample(self.seed, self.split, i, self.image_size[0])
+            image, label = digit_sample(self.seed, self.split, i, self.image_size[0], self.style)
             folder = root / CLASS_NAMES[label]
             folder.mkdir(parents=True, exist_ok=True)
             Image.fromarray((image * 255).round().astype(np.uint8)).save(folder / f"{self.split}_{i:06d}.png")

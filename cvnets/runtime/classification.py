@@ -1,4 +1,5 @@
-"""Classification: images resized to the model's input size; `probabilities` (N, C) -> a result per image."""
+"""Classification: images framed as the model was trained (resized, or MNIST-framed digits);
+`probabilities` (N, C) -> a result per image."""
 
 from collections.abc import Mapping, Sequence
 from typing import Any
@@ -7,14 +8,24 @@ import numpy as np
 from PIL import Image
 
 from cvnets.errors import CvnetsError
-from cvnets.runtime.images import to_array
+from cvnets.runtime.framing import BOX, FIELD, frame_digit
+from cvnets.runtime.images import to_array, to_pil
 from cvnets.runtime.metadata import ModelInfo
 
 OUTPUTS = ("probabilities",)
 
 
 def prepare(image: Image.Image, info: ModelInfo) -> np.ndarray:
-    """The image, whatever its size, resized (bilinear) to the input size the model was trained at."""
+    """The image, whatever its size, at the input size the model was trained at.
+
+    `framing` resize: resized (bilinear). digit: MNIST-framed (light ink on black, the digit scaled into
+    a box of 20/28 of the input and centred by mass), whatever its polarity, position, size and light.
+    """
+    if info.framing == "digit":
+        h, w = info.input_size
+        side = min(h, w)
+        framed = frame_digit(to_array(image, 1)[0], side, round(side * BOX / FIELD))
+        return framed[None] if (h, w) == (side, side) else to_array(to_pil(framed), 1, (h, w))
     return to_array(image, info.channels, info.input_size)
 
 

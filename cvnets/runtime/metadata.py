@@ -23,6 +23,7 @@ class ModelInfo:
     version: str
     size_multiple: int | None = None
     palette: tuple[tuple[int, int, int], ...] | None = None
+    framing: str = "resize"  # classification: how an image becomes the input (resize, or digit: MNIST's)
 
 
 def parse_metadata(path: Path, props: Mapping[str, str]) -> ModelInfo:
@@ -39,7 +40,7 @@ def parse_metadata(path: Path, props: Mapping[str, str]) -> ModelInfo:
             if required:
                 raise CvnetsError(f"{path}: metadata '{PREFIX}{key}' is missing")
             return None
-        if key in ("task", "version"):
+        if key in ("task", "version", "framing"):
             return raw
         try:
             return json.loads(raw)
@@ -72,6 +73,10 @@ def parse_metadata(path: Path, props: Mapping[str, str]) -> ModelInfo:
             raise invalid("palette", "a JSON list of [r, g, b] colors with components in 0..255")
         palette = tuple(tuple(color) for color in palette)
 
+    framing = field("framing", required=False) or "resize"
+    if framing not in ("resize", "digit"):
+        raise invalid("framing", "'resize' or 'digit'")
+
     return ModelInfo(
         path=path,
         task=field("task"),
@@ -81,6 +86,7 @@ def parse_metadata(path: Path, props: Mapping[str, str]) -> ModelInfo:
         version=field("version"),
         size_multiple=size_multiple,
         palette=palette,
+        framing=framing,
     )
 
 

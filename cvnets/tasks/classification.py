@@ -11,7 +11,7 @@ import torch.nn.functional as F
 from torch import nn
 from torchmetrics.classification import MulticlassAccuracy, MulticlassConfusionMatrix
 
-from cvnets.errors import CvnetsError
+from cvnets.errors import ConfigError, CvnetsError
 from cvnets.tasks.base import ExportSpec, VisionTask
 from cvnets.visualize import confusion_matrix_image, labelled_grid, save_png
 
@@ -30,12 +30,26 @@ class _WithProbabilities(nn.Module):
         return logits, logits.softmax(dim=1)
 
 
+FRAMINGS = ("resize", "digit")
+
+
 class ClassificationTask(VisionTask):
-    """Cross-entropy (optional label smoothing); headline metric `accuracy` (fraction in [0, 1])."""
+    """Cross-entropy (optional label smoothing); headline metric `accuracy` (fraction in [0, 1]).
+
+    `framing` is how the runtime turns a user's image into the model's input, written to the ONNX
+    metadata: `resize` (any photo, resized) or `digit` (MNIST framing: ink made light on dark, uneven
+    light flattened, the digit found, boxed and centred by mass; cvnets.runtime.framing).
+    """
 
     task_name = "classification"
 
-    def __init__(self, *args: Any, label_smoothing: float = 0.0, **kwargs: Any) -> None:
+    def __init__(
+        self, *args: Any, label_smoothing: float = 0.0, framing: str = "resize", **kwargs: Any
+    ) -> None:
+        if framing not in FRAMINGS:
+            raise ConfigError(f"module.framing must be one of {', '.join(FRAMINGS)}; got {framing!r}")
+        if framing == "digit" and kwargs.get("in_channels", 1) != 1:
+            raise ConfigError("module.framing=digit needs single-channel input (data.channels=1)")
         super().__init__(*args, **kwargs)
         n = len(self.class_names)
         # ModuleDict keys must not shadow nn.Module attributes such as `train`.
@@ -61,6 +75,9 @@ class ClassificationTask(VisionTask):
     def on_test_epoch_end(self) -> None:
         # Computed here, on every rank at once (it syncs across processes), for save_pictures.
         self.test_confusion = self.confusion.compute().cpu().numpy()
+        for name, row in zip(self.class_names, self.test_confusion, strict=True):
+            if row.sum():  # accuracy (recall) per class, of the classes the test data has
+                self.log(f"test/accuracy_{name}", float(row[self.class_names.index(name)] / row.sum()))
 
     def export_spec(self, examples: list[torch.Tensor]) -> ExportSpec:
         def check(torch_out: list[np.ndarray], ort_out: list[np.ndarray]) -> None:
@@ -71,7 +88,7 @@ class ClassificationTask(VisionTask):
             module=_WithProbabilities(self.net),
             output_names=["logits", "probabilities"],
             dynamic_axes={"image": {0: "batch"}, "logits": {0: "batch"}, "probabilities": {0: "batch"}},
-            metadata=self.base_metadata(),
+            metadata={**self.base_metadata(), "cvnets.framing": self.hparams.framing},
             check=check,
             examples=examples,
         )

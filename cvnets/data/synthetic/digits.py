@@ -6,14 +6,17 @@ elastic displacement of the dense pen positions, then MNIST-like normalisation (
 ~17-21 px on its longest side, centre of mass at the image centre). Strokes are a sum of Gaussian pen
 dabs; being separable, the whole image is one small matrix product (~70 us per sample on one core). A
 saturating curve turns dab density into flat-topped, anti-aliased strokes of varying width and softness;
-ink intensity and faint noise come from random crops of fixed textures.
+ink intensity and faint noise come from random crops of fixed textures. Some digits are then seen
+through a low-resolution scan (area-downsampled so the digit spans 7-14 px, upsampled back), as small
+digits in photos and coarse scans are. `Handwriting` names each of these sources of variety, so each can
+be switched off and its worth measured on real digits (benchmarks/classification.py).
 """
 
 from __future__ import annotations
 
 import bisect
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -34,7 +37,9 @@ _STYLES: dict[int, list[tuple[float, str]]] = {
     1: [
         (2.0, "52 0, 50 50, 48 100"),
         (1.0, "44 16, 56 0 | 54 100"),
-        (0.25, "44 16, 56 0 | 54 100; 30 100, 78 100"),
+        (0.5, "44 16, 56 0 | 54 100; 30 100, 78 100"),
+        (1.0, "20 40, 58 0 | 56 100"),  # the continental 1: a long up-stroke into the stem
+        (0.3, "20 40, 58 0 | 56 100; 32 100, 80 100"),
     ],
     2: [
         (1.5, "12 25, 28 5, 55 0, 80 12, 82 35, 62 62, 35 85, 10 100 | 90 98"),
@@ -66,7 +71,7 @@ _STYLES: dict[int, list[tuple[float, str]]] = {
     ],
     7: [
         (1.5, "5 5, 95 2 | 42 100"),
-        (0.7, "5 5, 95 2 | 42 100; 30 55, 78 52"),
+        (1.2, "5 5, 95 2 | 42 100; 30 55, 78 52"),
         (1.0, "5 8, 50 4, 92 2 | 70 35, 55 65, 48 100"),
         (0.4, "8 22, 8 5 | 90 2 | 45 100"),
     ],
@@ -85,9 +90,36 @@ _STYLES: dict[int, list[tuple[float, str]]] = {
         (1.0, "80 15, 55 0, 25 8, 15 28, 30 45, 55 45, 78 32, 82 15 | 82 55, 72 88, 50 100, 30 92"),
         (0.7, "78 12, 50 0, 20 10, 18 35, 45 45, 72 32, 80 10 | 50 100"),
         (0.7, "80 18, 60 2, 30 5, 15 25, 25 45, 50 48, 75 38; 82 5, 80 50, 72 100"),
+        (1.0, "78 12, 55 0, 30 6, 22 20, 35 33, 60 32, 78 20, 80 8 | 76 45, 70 80, 55 98, 30 100, 12 90"),
     ],
 }
 
+
+@dataclass(frozen=True)
+class Handwriting:
+    """What varies between generated digits; the defaults are all on (ablations switch one off)."""
+
+    styles: bool = True  # every writing style of a class (False: only its first, most common one)
+    slant: bool = True  # random aspect, slant and rotation (False: upright, as drawn in the template)
+    elastic: bool = True  # smooth elastic warp of the pen path
+    pressure: bool = True  # pen pressure along the stroke: strokes thin and thicken
+    min_width: float = 0.45  # pen width range: Gaussian dab sigma in pixels at 28x28
+    max_width: float = 1.5
+    lowres: float = 0.5  # share of digits seen through a low-resolution scan (the digit 7-14 px across)
+    framing: bool = True  # size and position spread around MNIST's framing (False: 16 px, centred)
+
+    def __post_init__(self) -> None:
+        if not 0 < self.min_width <= self.max_width:
+            raise ValueError(f"need 0 < min_width <= max_width, got {self.min_width}, {self.max_width}")
+        if not 0 <= self.lowres <= 1:
+            raise ValueError(f"lowres is a share in [0, 1], got {self.lowres}")
+
+    @classmethod
+    def names(cls) -> list[str]:
+        return [f.name for f in fields(cls)]
+
+
+DEFAULT_HANDWRITING = Handwriting()
 _SPACING = 2.8  # template units (of 100) between dense pen dabs; ~0.5 px after normalisation
 _MAX_SIZE = 256  # bounded by the noise textures
 _ARANGE = np.arange(_MAX_SIZE, dtype=np.float32)
@@ -165,47 +197,59 @@ _NOISE_MUL = 1.0 - 0.1 * _NOISE_RNG.random((_MAX_SIZE, _MAX_SIZE), dtype=np.floa
 _NOISE_ADD = 0.03 * _NOISE_RNG.random((_MAX_SIZE, _MAX_SIZE), dtype=np.float32)  # faint background speckle
 
 
-def _fit(offset: float, lo: float, hi: float, size: int) -> float:
+def _fit(offset: float, lo: float, hi: float, size: int, width: float) -> float:
     """Shift a centre-of-mass offset just enough that the stroke span [lo, hi] + ink stays in the frame."""
-    margin = 2.5 * size / 28.0
+    margin = max(2.5, 1.0 + 2.0 * width) * size / 28.0  # a pen of `width` (dab sigma, px) inks ~2 sigma out
     return offset + max(0.0, margin - (lo + offset)) - max(0.0, hi + offset - (size - 1 - margin))
 
 
-def render_digit(rng: np.random.Generator, label: int, size: int = IMAGE_SIZE) -> np.ndarray:
+def render_digit(
+    rng: np.random.Generator, label: int, size: int = IMAGE_SIZE, style: Handwriting = DEFAULT_HANDWRITING
+) -> np.ndarray:
     """Render one random handwritten-looking digit `label` as float32 (size, size) in [0, 1]."""
     if not 0 <= label < 10 or not 8 <= size <= _MAX_SIZE:
         raise ValueError(f"need 0 <= label < 10 and 8 <= size <= {_MAX_SIZE}, got {label=}, {size=}")
     cum = _CUM_WEIGHTS[label]
-    uu = rng.random(37)  # 0 style, 1 jitter, 2-22 waves, 23-36 affine, size, pen, position, ink
+    uu = rng.random(40)  # 0 style, 1 jitter, 2-22 waves, 23-36 affine, size, pen, position, ink, 37-39 scan
     u = uu.tolist()
-    tpl = _TEMPLATES[label][min(bisect.bisect(cum, u[0] * cum[-1]), len(cum) - 1)]
-    # jitter control points, then affine (aspect, slant with right-leaning bias, small rotation)
+    pick = min(bisect.bisect(cum, u[0] * cum[-1]), len(cum) - 1) if style.styles else 0
+    tpl = _TEMPLATES[label][pick]
+    # jitter control points, then affine (aspect 0.5-1.25 log-uniform: narrow writing is common; slant
+    # with right-leaning bias; small rotation)
     ctrl = tpl.ctrl.copy()
     ctrl[:2] += rng.standard_normal((2, ctrl.shape[1])) * (0.02 + 0.03 * u[1])
-    aspect, shear, rot = 0.7 + 0.6 * u[23], -0.3 + 0.8 * u[24], (u[25] - 0.5) * 0.52
+    if style.slant:
+        aspect, shear, rot = 0.5 * 2.5 ** u[23], -0.3 + 0.8 * u[24], (u[25] - 0.5) * 0.52
+    else:
+        aspect, shear, rot = 1.0, 0.0, 0.0
     c, s = math.cos(rot), math.sin(rot)
     affine = np.array([[c * aspect, -c * shear - s, 0.0], [s * aspect, c - s * shear, 0.0], [0.0, 0.0, 1.0]])
     pts = (affine @ ctrl) @ tpl.basis  # (3, K) homogeneous dense pen positions
     # smooth elastic warp and pen pressure, both from three random plane waves
     waves = np.sin((uu[2:11].reshape(3, 3) * _WAVE_SCALE + _WAVE_OFFSET) @ pts)
     mix = ((uu[11:23].reshape(4, 3) - 0.5) * _MIX_SCALE) @ waves
-    pts += mix[:3]
+    if style.elastic:
+        pts += mix[:3]
     # ink per dab = arc length to the next dab (0 across pen lifts) x pressure
     d = pts[:2, 1:] - pts[:2, :-1]
     w = np.hypot(d[0], d[1])
     w *= tpl.link
-    w += w * mix[3, :-1]
+    if style.pressure:
+        w += w * mix[3, :-1]
     pts = pts[:, :-1]
     # MNIST-like normalisation: longest side 14-17.5 px (ink ~17-21 px), centre of mass to the image centre
     (x0, y0), (x1, y1) = pts[:2].min(1).tolist(), pts[:2].max(1).tolist()
     mx, my, mass = (pts @ w).tolist()
     px = size / 28.0
-    scale = (14.0 + 3.5 * u[26]) * px / max(x1 - x0, y1 - y0)
+    spread = 1.0 if style.framing else 0.0
+    scale = (16.0 + 3.5 * (u[26] - 0.5) * spread) * px / max(x1 - x0, y1 - y0)
     # pen: separable Gaussian dabs, per-axis widths (a nib). Work in pixel units scaled by 1/(sqrt(2) sigma)
-    sigma = (0.45 + 0.6 * u[27]) * px * math.sqrt(2.0)
+    width = style.min_width + (style.max_width - style.min_width) * u[27]
+    sigma = width * px * math.sqrt(2.0)
     kx, ky = 1.0 / (sigma * (0.85 + 0.3 * u[28])), 1.0 / (sigma * (0.85 + 0.3 * u[29]))
-    cx = _fit((size - 1) / 2.0 + (u[30] - 0.5) * 1.4 * px - mx / mass * scale, x0 * scale, x1 * scale, size)
-    cy = _fit((size - 1) / 2.0 + (u[31] - 0.5) * 1.4 * px - my / mass * scale, y0 * scale, y1 * scale, size)
+    dx, dy = (u[30] - 0.5) * 1.4 * px * spread, (u[31] - 0.5) * 1.4 * px * spread
+    cx = _fit((size - 1) / 2.0 + dx - mx / mass * scale, x0 * scale, x1 * scale, size, width)
+    cy = _fit((size - 1) / 2.0 + dy - my / mass * scale, y0 * scale, y1 * scale, size, width)
     to_px = np.array([[kx * scale, 0.0, kx * cx], [0.0, ky * scale, ky * cy]])
     grid = np.array([[kx], [ky]], np.float32) * _ARANGE[:size]  # scaled pixel centres per axis
     g = grid[:, :, None] - (to_px @ pts).astype(np.float32)[:, None, :]  # (2, size, K)
@@ -217,6 +261,8 @@ def render_digit(rng: np.random.Generator, label: int, size: int = IMAGE_SIZE) -
     density = (g[1] * w.astype(np.float32)) @ g[0].T  # (y, x)
     density *= np.float32(2.5 + 3.5 * u[32])
     img = np.tanh(density, out=density)
+    if u[37] < style.lowres:
+        img = _coarse_scan(img, u[38], u[39])
     # ink intensity, plus mild multiplicative and additive noise from random crops of fixed textures
     oy, ox = int(u[33] * (_MAX_SIZE - size)), int(u[34] * (_MAX_SIZE - size))
     img *= _NOISE_MUL[oy : oy + size, ox : ox + size]
@@ -225,7 +271,22 @@ def render_digit(rng: np.random.Generator, label: int, size: int = IMAGE_SIZE) -
     return img
 
 
-def digit_sample(seed: int, split: str, index: int, size: int = IMAGE_SIZE) -> tuple[np.ndarray, int]:
+def _coarse_scan(img: np.ndarray, u_size: float, u_method: float) -> np.ndarray:
+    """The digit as a coarse scan sees it: area-averaged to 10-20 px for the whole field (the digit 7-14
+    px across), interpolated back (bilinear or bicubic), its peak ink restored (a scanner's contrast)."""
+    import cv2
+
+    size = img.shape[0]
+    low = max(4, round(size * (10 + 10 * u_size) / 28))
+    small = cv2.resize(img, (low, low), interpolation=cv2.INTER_AREA)
+    method = cv2.INTER_LINEAR if u_method < 0.5 else cv2.INTER_CUBIC
+    back = np.clip(cv2.resize(small, (size, size), interpolation=method), 0, None)
+    return np.minimum(back * np.float32(1.0 / max(float(back.max()), 0.3)), 1.0, dtype=np.float32)
+
+
+def digit_sample(
+    seed: int, split: str, index: int, size: int = IMAGE_SIZE, style: Handwriting = DEFAULT_HANDWRITING
+) -> tuple[np.ndarray, int]:
     """Sample `index` of a split: label index % 10 (exactly balanced), image from its own random stream."""
     label = index % 10
-    return render_digit(sample_rng(seed, split, index), label, size), label
+    return render_digit(sample_rng(seed, split, index), label, size, style), label
