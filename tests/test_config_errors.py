@@ -20,6 +20,15 @@ CASES = {
         "error: data.root '/does/not/exist' does",
     ),
     "missing checkpoint": (("ckpt_path=/no/such.ckpt",), "error: ckpt_path '/no/such.ckpt' does not exist"),
+    "unknown handwriting knob": (
+        ("+data.handwriting.slnat=false",),
+        ("error: data.handwriting: unknown keys ['slnat']; valid: styles, slant,",),
+    ),
+    "bad pen widths": (
+        ("data.handwriting.min_width=2",),
+        "error: data.handwriting: need 0 < min_width <= max_width, got 2",
+    ),
+    "unknown framing": (("module.framing=crop",), "error: module.framing must be one of resize, digit"),
 }
 
 

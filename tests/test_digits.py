@@ -85,3 +85,46 @@ def test_ink_plausible_per_class():
         # the digit stays inside the frame: the border rows/columns are (nearly) empty
         border = np.concatenate([imgs[:, 0], imgs[:, -1], imgs[:, :, 0], imgs[:, :, -1]], axis=1)
         assert border.max() < 0.35
+
+
+def test_each_handwriting_switch_changes_the_digits():
+    """Every source of variety (the ablation's knobs) has an effect; switching it off stays deterministic."""
+    from cvnets.data.synthetic.digits import Handwriting
+
+    base = [digit_sample(3, "train", i)[0] for i in range(20)]
+    for change in (
+        {"styles": False},
+        {"slant": False},
+        {"elastic": False},
+        {"pressure": False},
+        {"max_width": 0.6},
+        {"lowres": 0.0},
+        {"framing": False},
+    ):
+        style = Handwriting(**change)
+        images = [digit_sample(3, "train", i, style=style)[0] for i in range(20)]
+        assert any(not np.array_equal(a, b) for a, b in zip(images, base, strict=True)), change
+        again = digit_sample(3, "train", 7, style=style)[0]
+        assert np.array_equal(again, images[7]), change
+
+
+def test_coarse_scans_blur_without_losing_the_ink():
+    from cvnets.data.synthetic.digits import Handwriting
+
+    sharp = Handwriting(lowres=0.0)
+    coarse = Handwriting(lowres=1.0)
+    for i in range(10):
+        a, b = digit_sample(4, "test", i, style=sharp)[0], digit_sample(4, "test", i, style=coarse)[0]
+        assert b.max() > 0.8  # the scanner's contrast restores the peak
+        # fewer sharp edges: the mean gradient magnitude drops
+        assert np.abs(np.diff(b, axis=1)).mean() < np.abs(np.diff(a, axis=1)).mean()
+
+
+def test_digits_dataset_rejects_bad_handwriting():
+    from cvnets.data.classification import DigitsDataset
+    from cvnets.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"unknown keys \['bold'\]; valid: styles"):
+        DigitsDataset(10, handwriting={"bold": True})
+    with pytest.raises(ConfigError, match="lowres is a share"):
+        DigitsDataset(10, handwriting={"lowres": 2})

@@ -2,6 +2,7 @@
 
 import csv
 import json
+from pathlib import Path
 
 import numpy as np
 import onnx
@@ -101,6 +102,10 @@ def test_eval_on_image_folder(trained, tmp_path):
         root=root,
     )
     assert "accuracy" in ok.stdout
+    scored = json.loads((tmp_path / "e" / "metrics.json").read_text())
+    present = {str(digit_sample(7, "test", i)[1]) for i in range(12)}
+    assert {f"accuracy_{c}" for c in present} <= set(scored)  # per class, for the classes the folder has
+    assert (tmp_path / "e" / "confusion_matrix.png").is_file()
     (tmp_path / "digits" / "cat").mkdir()
     Image.new("L", (28, 28)).save(tmp_path / "digits" / "cat" / "x.png")
     bad = run_entry(
@@ -190,3 +195,45 @@ def test_ddp_two_cpu_processes_share_one_run_dir(tmp_path):
     assert (run_dir / "model.onnx").is_file() and (run_dir / "metrics.json").is_file()
     assert (run_dir / "train_ddp_process_1.log").is_file()  # rank 1 ran, in the same dir
     assert not (tmp_path / "outputs").exists()
+
+
+def test_predict_frames_digits_in_the_forms_users_have(trained, tmp_path):
+    """A digit model's ONNX file says `digit` framing; predict.py reads dark ink on light paper, a small
+    digit off-centre on a page and an unevenly lit page as it reads the MNIST-framed digit."""
+    root, run_dir, _ = trained
+    from cvnets.data.synthetic.digits import digit_sample
+    from cvnets.runtime import load_model
+
+    model = load_model(run_dir / "model.onnx")
+    assert model.info.framing == "digit"
+    rng = np.random.default_rng(0)
+    xx = np.mgrid[0:90, 0:120][1]
+    forms = {"clean": [], "inverted": [], "page": [], "lit": []}
+    for i in range(10):
+        digit = digit_sample(11, "test", i)[0]
+        side = int(rng.integers(40, 70))
+        big = np.asarray(Image.fromarray(digit).resize((side, side), Image.Resampling.BILINEAR))
+        page = np.full((90, 120), 0.85, np.float32)
+        top, left = int(rng.integers(0, 90 - side)), int(rng.integers(0, 120 - side))
+        page[top : top + side, left : left + side] -= 0.7 * np.clip(big, 0, 1)
+        light = 0.4 + 0.6 * xx / 119.0
+        for name, image in zip(forms, (digit, 1 - digit, page, page * light), strict=True):
+            folder = tmp_path / name
+            folder.mkdir(exist_ok=True)
+            Image.fromarray((np.clip(image, 0, 1) * 255).round().astype(np.uint8)).save(folder / f"{i}.png")
+            forms[name].append(folder / f"{i}.png")
+    classes = {}
+    for name in forms:
+        proc = run_entry(
+            "predict.py",
+            f"ckpt_path={run_dir / 'model.onnx'}",
+            f"input={tmp_path / name}",
+            f"hydra.run.dir={tmp_path}/p_{name}",
+            root=root,
+        )
+        rows = sorted(line.split("\t") for line in proc.stdout.splitlines() if "\t" in line)
+        assert [Path(r[0]).name for r in rows] == sorted(p.name for p in forms[name]), proc.stdout
+        classes[name] = [r[1] for r in rows]
+    for name in ("inverted", "page", "lit"):
+        agree = np.mean(np.array(classes[name]) == np.array(classes["clean"]))
+        assert agree >= 0.8, (name, classes[name], classes["clean"])
