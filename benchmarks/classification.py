@@ -57,6 +57,7 @@ ABLATIONS = (
     ("coarse scans", ("data.handwriting.lowres=0",)),
     ("framing spread (16 px, centred)", ("data.handwriting.framing=false",)),
     ("wide pens and coarse scans", ("data.handwriting.max_width=1.05", "data.handwriting.lowres=0")),
+    ("label smoothing (0.1 -> 0: hard targets)", ("module.label_smoothing=0",)),
 )
 DOCS_IMAGES = REPO / "docs" / "images"
 WORKERS = auto_workers()  # the default config's loader processes on this machine

@@ -162,6 +162,7 @@ def test_overfit_debug_overlay_memorizes(tmp_path):
         "train.py",
         "debug=overfit",
         "trainer.max_epochs=12",
+        "module.label_smoothing=0",  # hard targets: memorizing then drives the loss to 0
         "export=false",
         "test=false",
         f"hydra.run.dir={tmp_path}/run",

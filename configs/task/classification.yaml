@@ -14,7 +14,7 @@ folder:  # what data=folder reads for this task
 
 module:
   _target_: cvnets.tasks.classification.ClassificationTask
-  label_smoothing: 0.0
+  label_smoothing: 0.1  # soft targets: real handwriting is read better (docs/BENCHMARKS.md, transfer)
   framing: ${oc.select:data.framing,resize}  # how predict.py turns an image into the input: digit (MNIST framing) or resize
   optimizer:
     _target_: torch.optim.AdamW
