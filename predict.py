@@ -1,8 +1,10 @@
 """Predict with an exported model: `python predict.py ckpt_path=model.onnx input=PATH [batch_size=64]`.
 
 Runs on cvnets.runtime alone (numpy, onnxruntime, Pillow), so it works where torch is not installed.
-Prints one line per image and writes predictions.json to the run dir, plus, for tasks that draw their
-results (segmentation: `<stem>_classes.png`, `<stem>_overlay.png`), pictures under predictions/.
+Prints one line per image (detection: per object) and writes predictions.json to the run dir (detection:
+in COCO results format; `annotations=COCO.json` takes image and category ids from that file), plus, for
+tasks that draw their results (segmentation: `<stem>_classes.png`, `<stem>_overlay.png`; detection:
+`<stem>_boxes.png`), pictures under predictions/.
 Exits 1 when some input was not a readable image (the others are still predicted) and 2, without a
 traceback, on a usage error.
 """
@@ -21,6 +23,7 @@ from PIL import Image
 
 from cvnets.errors import ConfigError, CvnetsError, DataError
 from cvnets.runtime import expand_inputs, load_model, read_image
+from cvnets.runtime.detection import read_annotations
 from cvnets.runtime.video import VIDEO_SUFFIXES, FrameWriter, frame_rate, read_frames
 
 # configs/paths reads PROJECT_ROOT when Hydra composes the config, i.e. when main() runs.
@@ -58,6 +61,13 @@ def predict(cfg: DictConfig) -> int:
     if model.decoder.stream is not None:  # the model reads videos: the input is one frame sequence
         return predict_sequence(model, Path(str(cfg.input)), cfg)
     files = expand_inputs(str(cfg.input))
+    annotations = None
+    if cfg.get("annotations"):
+        if model.decoder.results is None:
+            raise ConfigError(
+                f"annotations= is for models with a results format (detection), not {model.info.task}"
+            )
+        annotations = read_annotations(cfg.annotations)
 
     pictures_dir = Path(cfg.pictures_dir)
     predictions: list[dict[str, Any]] = []
@@ -74,7 +84,8 @@ def predict(cfg: DictConfig) -> int:
                 print(f"skipped: {exc}", file=sys.stderr)
                 errors.append({"file": str(path), "error": str(exc)})
         for path, image, result in zip(paths, images, model.predict(images, batch_size), strict=True):
-            print(f"{path}\t{model.summarize(result)}")
+            for line in model.summarize(result).splitlines():  # detection: one line per object
+                print(f"{path}\t{line}")
             # Arrays (a class map) are saved as pictures by `render`; the JSON keeps the rest.
             record = {"file": str(path), **{k: v for k, v in result.items() if not isinstance(v, np.ndarray)}}
             pictures = model.render(result, image)
@@ -84,7 +95,14 @@ def predict(cfg: DictConfig) -> int:
 
     output_file = Path(cfg.output_file)
     output_file.parent.mkdir(parents=True, exist_ok=True)
-    report = {"model": str(ckpt_path), "task": model.info.task, "predictions": predictions, "errors": errors}
+    report: Any = {
+        "model": str(ckpt_path),
+        "task": model.info.task,
+        "predictions": predictions,
+        "errors": errors,
+    }
+    if model.decoder.results is not None:  # the field's own format (detection: COCO results)
+        report = model.decoder.results(predictions, annotations, model.info)
     output_file.write_text(json.dumps(report, indent=2) + "\n")
     print(f"{len(predictions)} predicted, {len(errors)} failed; wrote {output_file}")
     return len(errors)

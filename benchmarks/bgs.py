@@ -21,9 +21,18 @@ import time
 from pathlib import Path
 
 import torch
-from torch.utils.flop_counter import FlopCounterMode
 
-from benchmarks.common import REPO, ValidationTimer, machine, median_time, run_train, table, write_section
+from benchmarks.common import (
+    REPO,
+    ValidationTimer,
+    counted_flops,
+    machine,
+    median_time,
+    peak_flops,
+    run_train,
+    table,
+    write_section,
+)
 from cvnets.classical.bgs import make_method
 from cvnets.data.bgs import ProceduralVideosDataset
 from cvnets.data.synthetic.videos import CATEGORIES
@@ -43,19 +52,10 @@ def evaluate(tmp: Path, name: str, *overrides: str) -> dict:
     return json.loads(out.read_text())
 
 
-def peak_flops(dtype: torch.dtype, n: int = 1536, reps: int = 10) -> float:
-    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
-    return 2 * n**3 / median_time(lambda: a @ b, reps)
-
-
 def training_flops(task: BackgroundSubtractionTask, batch) -> float:
     """FLOPs of one training step (forward + backward) on `batch`, counted by torch's FLOP counter."""
     (f, e, r), y, _ = batch
-    with FlopCounterMode(display=False) as counter:
-        loss = task.loss(task(f, e, r).float(), y)
-        loss.backward()
-    task.zero_grad()
-    return float(counter.get_total_flops())
+    return counted_flops(lambda: task.loss(task(f, e, r).float(), y).backward(), task)
 
 
 def throughput(task: BackgroundSubtractionTask, dataset, batch: int, framework: bool, tmp: Path) -> float:

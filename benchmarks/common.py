@@ -174,3 +174,21 @@ def table(rows: list[tuple[str, str, str]]) -> str:
     return "| measure | result | target |\n| --- | --- | --- |\n" + "\n".join(
         f"| {a} | {b} | {c} |" for a, b, c in rows
     )
+
+
+def peak_flops(dtype, n: int = 1536, reps: int = 10) -> float:
+    """This machine's matmul FLOP/s in `dtype` (bf16 runs ~4x fp32 on CPUs with AMX), measured now."""
+    import torch
+
+    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
+    return 2 * n**3 / median_time(lambda: a @ b, reps)
+
+
+def counted_flops(step: Callable[[], object], module) -> float:
+    """FLOPs of `step()` (e.g. a forward and backward), counted by torch's FLOP counter; grads cleared."""
+    from torch.utils.flop_counter import FlopCounterMode
+
+    with FlopCounterMode(display=False) as counter:
+        step()
+    module.zero_grad()
+    return float(counter.get_total_flops())

@@ -10,5 +10,6 @@ task_name: predict
 ckpt_path: ???  # a .onnx file written by training or export
 input: ???
 batch_size: 64
+annotations: null  # detection: a COCO file whose image and category ids predictions.json uses
 output_file: ${paths.output_dir}/predictions.json
 pictures_dir: ${paths.output_dir}/predictions  # <stem>_<name>.png for tasks that draw results (segmentation)

@@ -95,7 +95,7 @@ def check_against_torch(spec: ExportSpec, onnx_path: Path) -> dict[str, float]:
                 )
             diff = float(np.abs(r.astype(np.float64) - g).max()) if r.size else 0.0
             worst[name] = max(worst[name], diff)
-            if diff > ATOL and np.issubdtype(r.dtype, np.floating):
+            if spec.elementwise and diff > ATOL and np.issubdtype(r.dtype, np.floating):
                 raise CvnetsError(
                     f"ONNX export check failed: {name} differs from PyTorch by {diff:.2e} (> {ATOL}) {where}"
                 )

@@ -156,3 +156,70 @@ def bgs_panel(rows: Sequence[Sequence[torch.Tensor]]) -> Image.Image:
     out.paste(header, (0, 0))
     out.paste(grid, (0, 14))
     return out
+
+
+def detection_panel(
+    images: torch.Tensor,
+    targets: Sequence[dict],
+    detections: torch.Tensor,
+    counts: torch.Tensor,
+    class_names: Sequence[str],
+    scale: int = 2,
+) -> Image.Image:
+    """Per test image, side by side: true boxes | predicted boxes with scores (at the export thresholds)."""
+    from cvnets.runtime.detection import draw_boxes
+
+    k = len(class_names)
+    tiles = []
+    for image, target, dets, n in zip(images, targets, detections, counts.tolist(), strict=True):
+        pic = to_pil(image)
+        pic = pic.resize((pic.width * scale, pic.height * scale), Image.Resampling.NEAREST)
+        truth = [
+            {"class": class_names[c], "class_index": c, "box": [v * scale for v in b]}
+            for b, c in zip(target["boxes"].tolist(), target["labels"].tolist(), strict=True)
+        ]
+        pred = [
+            {
+                "class": class_names[int(d[5])],
+                "class_index": int(d[5]),
+                "score": d[4],
+                "box": [v * scale for v in d[:4]],
+            }
+            for d in dets[:n].tolist()
+        ]
+        tiles += [draw_boxes(pic, truth, k), draw_boxes(pic, pred, k)]
+    w, h = tiles[0].size
+    canvas = Image.new("RGB", (2 * w + 6, 14 + len(images) * (h + 2)), (40, 40, 40))
+    draw = ImageDraw.Draw(canvas)
+    draw.text((4, 1), "truth", fill=WHITE)
+    draw.text((w + 10, 1), "prediction", fill=WHITE)
+    for i, tile in enumerate(tiles):
+        canvas.paste(tile, ((i % 2) * (w + 6), 14 + (i // 2) * (h + 2)))
+    return canvas
+
+
+def precision_recall_image(
+    curves: dict[str, tuple[torch.Tensor, torch.Tensor]], size: int = 360
+) -> Image.Image:
+    """Precision against recall per class (COCO's 101 recall points at IoU 0.5), AP@0.5 in the legend."""
+    from cvnets.runtime.detection import class_colour
+
+    margin = 36
+    img = Image.new("RGB", (size + margin + 120, size + margin + 10), WHITE)
+    draw = ImageDraw.Draw(img)
+    x0, y0 = margin, 10
+    draw.rectangle((x0, y0, x0 + size, y0 + size), outline=(0, 0, 0))
+    for t in (0.0, 0.5, 1.0):
+        draw.text((x0 + t * size - 6, y0 + size + 4), f"{t:g}", fill=(0, 0, 0))
+        draw.text((4, y0 + (1 - t) * size - 5), f"{t:g}", fill=(0, 0, 0))
+    draw.text((x0 + size // 2 - 15, y0 + size + 16), "recall", fill=(0, 0, 0))
+    draw.text((x0 + 4, y0 + 4), "precision", fill=(90, 90, 90))
+    for k, (name, (recall, precision)) in enumerate(curves.items()):
+        colour = class_colour(k, len(curves))
+        pts = [
+            (x0 + float(r) * size, y0 + (1 - float(p)) * size) for r, p in zip(recall, precision, strict=True)
+        ]
+        draw.line(pts, fill=colour, width=2)
+        ap = float(precision.mean())
+        draw.text((x0 + size + 8, y0 + 14 * k), f"{name} {ap:.3f}", fill=colour)
+    return img

@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 from PIL import Image
 
-from cvnets.runtime import bgs, classification, segmentation
+from cvnets.runtime import bgs, classification, detection, segmentation
 from cvnets.runtime.metadata import ModelInfo
 
 
@@ -37,6 +37,9 @@ class Decoder:
     # Tasks whose input is a frame sequence (a video): the model -> a stateful object whose
     # `apply(frame)` returns a result per frame in order, and `reset()` starts another sequence.
     stream: Callable[[Any], Any] | None = None
+    # Fields with their own results format (detection: COCO results): predict.py's records, an optional
+    # annotation file's content and the model's ModelInfo -> what predictions.json holds.
+    results: Callable[[list[dict[str, Any]], Any, ModelInfo], Any] | None = None
 
 
 DECODERS: dict[str, Decoder] = {
@@ -50,6 +53,17 @@ DECODERS: dict[str, Decoder] = {
         segmentation.summarize,
         check=segmentation.check,
         render=segmentation.render,
+    ),
+    "detection": Decoder(
+        detection.OUTPUTS,
+        detection.prepare,
+        detection.decode,
+        detection.summarize,
+        check=detection.check,
+        render=detection.render,
+        results=lambda records, annotations, info: detection.coco_results(
+            records, annotations, info.class_names
+        ),
     ),
     "bgs": Decoder(
         bgs.OUTPUTS,

@@ -115,3 +115,40 @@ def _array_to_image(array: np.ndarray) -> Image.Image:
     elif array.dtype != np.uint8:
         raise ValueError(f"image arrays must be uint8, uint16 or float in [0, 1]; got {array.dtype}")
     return Image.fromarray(array.astype(np.uint8))
+
+
+LETTERBOX_FILL = 114 / 255  # the grey YOLO pads with, so padding looks like no object in particular
+
+
+def letterbox_params(height: int, width: int, size: tuple[int, int]) -> tuple[float, int, int]:
+    """(scale, pad_x, pad_y) that fit an image of `height` x `width` into `size` (H, W), aspect kept, centred.
+
+    A pixel at (x, y) of the image lands at (x * scale + pad_x, y * scale + pad_y) of the letterboxed one.
+    """
+    scale = min(size[0] / height, size[1] / width)
+    new_h, new_w = max(1, round(height * scale)), max(1, round(width * scale))
+    return scale, (size[1] - new_w) // 2, (size[0] - new_h) // 2
+
+
+def letterbox(image: Image.Image, channels: int, size: tuple[int, int]) -> tuple[np.ndarray, tuple]:
+    """`image` resized to fit `size` (H, W) with its aspect kept and padded with LETTERBOX_FILL.
+
+    Returns the float32 (channels, H, W) array in [0, 1] and its `letterbox_params`.
+    """
+    scale, pad_x, pad_y = params = letterbox_params(image.height, image.width, size)
+    new_w, new_h = max(1, round(image.width * scale)), max(1, round(image.height * scale))
+    inner = to_array(image, channels, (new_h, new_w))
+    out = np.full((channels, *size), LETTERBOX_FILL, np.float32)
+    out[:, pad_y : pad_y + new_h, pad_x : pad_x + new_w] = inner
+    return out, params
+
+
+def unletterbox_boxes(
+    boxes: np.ndarray, params: tuple[float, int, int], height: int, width: int
+) -> np.ndarray:
+    """(N, 4) x1, y1, x2, y2 boxes of the letterboxed input mapped back to the original image, clipped."""
+    scale, pad_x, pad_y = params
+    out = (np.asarray(boxes, np.float32) - np.array([pad_x, pad_y, pad_x, pad_y], np.float32)) / scale
+    np.clip(out[:, 0::2], 0, width, out=out[:, 0::2])
+    np.clip(out[:, 1::2], 0, height, out=out[:, 1::2])
+    return out

@@ -1,5 +1,6 @@
 """The `cvnets.*` metadata an exported ONNX file carries, parsed into a typed, validated object."""
 
+import dataclasses
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -24,6 +25,7 @@ class ModelInfo:
     size_multiple: int | None = None
     palette: tuple[tuple[int, int, int], ...] | None = None
     framing: str = "resize"  # classification: how an image becomes the input (resize, or digit: MNIST's)
+    props: Mapping[str, str] = dataclasses.field(default_factory=dict)  # all metadata, for a task's own keys
 
 
 def parse_metadata(path: Path, props: Mapping[str, str]) -> ModelInfo:
@@ -87,6 +89,7 @@ def parse_metadata(path: Path, props: Mapping[str, str]) -> ModelInfo:
         size_multiple=size_multiple,
         palette=palette,
         framing=framing,
+        props=dict(props),
     )
 
 

@@ -42,6 +42,9 @@ class ExportSpec:
     check: Callable[[list[np.ndarray], list[np.ndarray]], None]  # (torch outputs, ort outputs); raises
     examples: list[ExampleInput] = field(default_factory=list)  # inputs to check with, batch 1 and > 1
     input_names: list[str] = field(default_factory=lambda: ["image"])
+    # True: every float output must match PyTorch element by element within the export's tolerance.
+    # False: outputs are sets whose order may differ (e.g. detections); `check` alone compares them.
+    elementwise: bool = True
 
 
 class VisionTask(L.LightningModule):

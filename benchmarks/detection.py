@@ -1,0 +1,194 @@
+"""Detection benchmarks, each measured in this one run (compare ratios; shared machines vary).
+
+    .venv/bin/python -m benchmarks.detection      # ~40 minutes on 2 CPU cores (more with the peer)
+
+1. The default `python train.py task=detection`: wall time, COCO metrics on the procedural test split,
+   val mAP over time; training FLOPs and the share of this machine's bf16 matmul peak they run at.
+2. `model=yolov1` trained by the same command and epochs: the course's baseline beside the default.
+3. ONNX Runtime (the end-to-end graph, NMS inside) against PyTorch eager + torchvision NMS, batch 1.
+4. Real photos (`../shared/data/detection/raccoon`, COCO layout; development data, not the deciding set):
+   `train.py task=detection data=coco data.root=...` with the defaults, scored on its val split.
+5. Peer: Ultralytics YOLOv8n from scratch (no weights) on the same procedural data in YOLO layout with the
+   default run's wall time, when `ultralytics` is installed (bench extra); said plainly when it is not.
+"""
+
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+from benchmarks.common import (
+    REPO,
+    ValidationTimer,  # noqa: F401  (named in the overrides below)
+    counted_flops,
+    framework_throughput,
+    machine,
+    median_time,
+    peak_flops,
+    run_train,
+    table,
+    write_section,
+)
+from cvnets.data.detection import ShapeBoxesDataset, collate
+from cvnets.data.formats.boxes import write_yolo
+from cvnets.tasks.detection import DetectionTask
+
+RACCOON = REPO.parent / "shared" / "data" / "detection" / "raccoon"
+STEPS = 30
+
+
+def timed_run(name: str, tmp: Path, *overrides: str) -> dict:
+    timer = (
+        "+callbacks.val_timer._target_=benchmarks.common.ValidationTimer",
+        f"+callbacks.val_timer.path={tmp}/{name}.jsonl",
+    )
+    run_dir = tmp / name
+    wall = run_train("task=detection", *overrides, *timer, run_dir=run_dir)
+    curve = [json.loads(line) for line in (tmp / f"{name}.jsonl").read_text().splitlines()]
+    return {
+        "wall": wall,
+        "test": json.loads((run_dir / "metrics.json").read_text()),
+        "curve": curve,
+        "dir": run_dir,
+    }
+
+
+def coco_row(name: str, m: dict) -> tuple[str, str, str]:
+    keys = ("map", "map_50", "map_75", "map_small", "map_medium", "map_large", "mar_100")
+    return (f"{name}: " + " / ".join(keys), " / ".join(f"{m[k]:.3f}" for k in keys), "")
+
+
+def peer_yolov8n(tmp: Path, seconds: float) -> str:
+    """Ultralytics YOLOv8n from its yaml (random init) for `seconds` on the same data; test mAP."""
+    try:
+        from ultralytics import YOLO
+    except ImportError:
+        return "not run: `ultralytics` is not installed (pip install -e .[bench])"
+    names = list(ShapeBoxesDataset(1, "test").class_names)
+    for split, n in (("train", 12000), ("val", 200), ("test", 500)):
+        ds = ShapeBoxesDataset(n, split, seed=42, image_size=128, scene=_scene())
+        write_yolo(tmp / "yolo" / split, [(f"{i:06d}", *ds.sample(i)) for i in range(n)], names)
+    spec = {"path": str(tmp / "yolo"), "train": "train/images", "val": "val/images", "test": "test/images"}
+    (tmp / "yolo.yaml").write_text(json.dumps({**spec, "names": dict(enumerate(names))}))
+    model = YOLO("yolov8n.yaml")
+    model.train(
+        data=str(tmp / "yolo.yaml"),
+        imgsz=128,
+        epochs=100,
+        time=seconds / 3600,
+        device="cpu",
+        workers=0,
+        batch=32,
+        plots=False,
+        amp=False,
+        project=str(tmp),
+        name="yolov8n",
+        exist_ok=True,
+        verbose=False,
+    )
+    m = model.val(
+        data=str(tmp / "yolo.yaml"), split="test", imgsz=128, device="cpu", plots=False, verbose=False
+    )
+    return f"mAP {m.box.map:.3f} / mAP@0.5 {m.box.map50:.3f} after {seconds:.0f} s"
+
+
+def _scene() -> dict:
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(OmegaConf.load(REPO / "configs/data/shape_boxes.yaml").scene)
+
+
+def main() -> None:
+    tmp = Path(tempfile.mkdtemp(prefix="cvnets-bench-det-"))
+    ours = timed_run("yolo", tmp)
+    v1 = timed_run("yolov1", tmp, "model=yolov1")
+    raccoon = timed_run("raccoon", tmp, "data=coco", f"data.root={RACCOON}") if RACCOON.is_dir() else None
+
+    task = DetectionTask.from_checkpoint(ours["dir"] / "checkpoints" / "best.ckpt")
+    train = ShapeBoxesDataset(4000, "train", image_size=128, scene=_scene())
+    batch = 32
+    x, targets = collate([train[i] for i in range(batch)])
+    net = task.net.train().to(memory_format=torch.channels_last)
+
+    def step() -> None:
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            out = net(x.contiguous(memory_format=torch.channels_last))
+        task.net[1].loss([o.float() for o in out], targets)[0].backward()
+
+    flops_per_image = counted_flops(step, task) / batch
+    fw = framework_throughput(task, train, batch, STEPS, 0, tmp)
+    peak32, peak16 = peak_flops(torch.float32), peak_flops(torch.bfloat16)
+
+    import onnxruntime as ort
+
+    task = task.eval().to(memory_format=torch.contiguous_format)
+    one = x[:1]
+    with torch.inference_mode():
+        eager = 1e3 * median_time(lambda: task.detect(one, task.nms), 30)
+    session = ort.InferenceSession(str(ours["dir"] / "model.onnx"), providers=["CPUExecutionProvider"])
+    onnx = 1e3 * median_time(lambda: session.run(None, {"image": one.numpy()}), 30)
+    peer = peer_yolov8n(tmp, ours["curve"][-1]["seconds"])
+
+    m = ours["test"]
+    rows = [
+        (
+            "default `train.py task=detection`: wall time (train, test, export)",
+            f"{ours['wall']:.0f} s",
+            "<= 900 s",
+        ),
+        ("test mAP@0.5 (procedural test split, 500 images)", f"{m['map_50']:.4f}", ">= 0.95"),
+        ("test mAP@[.5:.95]", f"{m['map']:.4f}", ">= 0.75"),
+        coco_row("default (YOLO n)", m),
+        ("test AP per class", ", ".join(f"{k[3:]} {v:.3f}" for k, v in m.items() if k.startswith("ap_")), ""),
+        (
+            "val mAP over time (s: mAP)",
+            ", ".join(f"{v['seconds']:.0f}: {v['val/map']:.3f}" for v in ours["curve"]),
+            "",
+        ),
+        (
+            "`model=yolov1`, same command: wall time / test mAP@0.5 / mAP",
+            f"{v1['wall']:.0f} s / {v1['test']['map_50']:.4f} / {v1['test']['map']:.4f}",
+            "below the default",
+        ),
+        ("peer Ultralytics YOLOv8n from scratch, same data and wall time", peer, ""),
+        (
+            "training: FLOPs per image (fwd + bwd) / framework throughput",
+            f"{flops_per_image / 1e9:.2f} GFLOP / {fw:.0f} img/s",
+            "",
+        ),
+        (
+            "achieved FLOP/s / measured matmul peak bf16 (fp32)",
+            f"{flops_per_image * fw / 1e9:.0f} GFLOP/s / {peak16 / 1e9:.0f} ({peak32 / 1e9:.0f}) GFLOP/s = "
+            f"{flops_per_image * fw / peak16:.1%} of the bf16 peak",
+            "",
+        ),
+        (
+            "latency batch 1 (128x128): PyTorch eager + NMS / ONNX Runtime end to end",
+            f"{eager:.1f} ms / {onnx:.1f} ms ({eager / onnx:.1f}x)",
+            "ORT faster",
+        ),
+    ]
+    if raccoon is not None:
+        r = raccoon["test"]
+        rows.append(
+            (
+                "raccoon photos (160 train / 40 val, real, 256 px), defaults: wall / val mAP@0.5 / mAP",
+                f"{raccoon['wall']:.0f} s / {r['map_50']:.3f} / {r['map']:.3f}",
+                "development set only",
+            )
+        )
+    md = f"""## Detection (shape scenes with boxes, YOLO-style detector)
+
+Command: `.venv/bin/python -m benchmarks.detection` — {time.strftime("%Y-%m-%d")}, {machine()}.
+
+{table(rows)}
+"""
+    print(md)
+    write_section("detection", md)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

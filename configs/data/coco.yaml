@@ -1,0 +1,37 @@
+# Photos with boxes in COCO layout: annotations.json (images, annotations [x, y, w, h], categories) + images/
+# With root/train/, val/, test/ each split reads its own folder (a missing test/ reads val/); otherwise one
+# folder is split 80/10/10 by a stable hash of the file names. Any size, aspect, gray or RGB: letterboxed.
+_target_: cvnets.data.DataModule
+root: ???
+layout: coco
+image_size: 256
+channels: 3
+augment: true  # box-aware flips, scale/translation and colour jitter on the training split
+repeat: 10     # passes over the training photos per epoch (each augmented afresh): ~80 passes in all
+batch_size: 16
+num_workers: auto
+mean: [0.5, 0.5, 0.5]
+std: [0.25, 0.25, 0.25]
+train:
+  _target_: cvnets.data.detection.DetectionFolderDataset
+  root: ${data.root}
+  split: train
+  layout: ${data.layout}
+  image_size: ${data.image_size}
+  channels: ${data.channels}
+  augment: ${data.augment}
+  repeat: ${data.repeat}
+val:
+  _target_: cvnets.data.detection.DetectionFolderDataset
+  root: ${data.root}
+  split: val
+  layout: ${data.layout}
+  image_size: ${data.image_size}
+  channels: ${data.channels}
+test:
+  _target_: cvnets.data.detection.DetectionFolderDataset
+  root: ${data.root}
+  split: ${oc.select:eval_split,test}
+  layout: ${data.layout}
+  image_size: ${data.image_size}
+  channels: ${data.channels}

@@ -1,0 +1,201 @@
+"""Datasets of the detection task: procedural shape scenes with boxes, and COCO or YOLO folders on disk.
+
+An item is `(image, target)`: image float32 (C, H, W) in [0, 1] at the model's input size, target a dict
+of `boxes` (N, 4) x1, y1, x2, y2 in input pixels, `labels` (N,) 0-based classes, `crowd` (N,) bool, and
+`letterbox` (scale, pad_x, pad_y) with `orig_size` (H, W), which map boxes back to the image file. Images
+on disk are letterboxed (aspect kept, grey padding) by the runtime's own function, so training,
+evaluation and `predict.py` see an image the same way.
+"""
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from cvnets.data.formats.boxes import BoxedImage, read_coco, read_yolo, write_coco
+from cvnets.data.formats.images import in_split
+from cvnets.data.synthetic.scenes import CLASS_NAMES, SceneConfig, scene_sample
+from cvnets.errors import ConfigError, DataError
+from cvnets.runtime.images import letterbox, read_image
+
+SHAPE_CLASSES = list(CLASS_NAMES[1:])  # detection has no background class
+LAYOUTS = ("coco", "yolo")
+
+
+def collate(items: Sequence[tuple[torch.Tensor, dict]]) -> tuple[torch.Tensor, list[dict]]:
+    """Images stacked into one batch; targets kept as a list (each image has its own number of boxes)."""
+    return torch.stack([image for image, _ in items]), [target for _, target in items]
+
+
+def _target(boxes, labels, crowd=None, params=(1.0, 0, 0), orig=(0, 0)) -> dict[str, torch.Tensor]:
+    boxes = torch.as_tensor(np.asarray(boxes, np.float32).reshape(-1, 4))
+    return {
+        "boxes": boxes,
+        "labels": torch.as_tensor(np.asarray(labels, np.int64).reshape(-1)),
+        "crowd": torch.zeros(len(boxes), dtype=torch.bool) if crowd is None else torch.as_tensor(crowd),
+        "letterbox": torch.tensor(params, dtype=torch.float32),
+        "orig_size": torch.tensor(orig, dtype=torch.int64),
+    }
+
+
+def _square(image_size: int | Sequence[int]) -> tuple[int, int]:
+    h, w = (image_size, image_size) if isinstance(image_size, int) else tuple(image_size)
+    if h < 32 or w < 32 or h % 32 or w % 32:
+        raise ConfigError(f"data.image_size must be multiples of 32 (the detector's stride), got {h}x{w}")
+    return h, w
+
+
+def _check_classes(model_classes: Sequence[str] | None, data_classes: Sequence[str], where: str) -> list[str]:
+    if model_classes is not None and list(model_classes) != list(data_classes):
+        raise DataError(
+            f"{where}: classes {list(data_classes)} differ from the model's {list(model_classes)}"
+        )
+    return list(data_classes)
+
+
+class ShapeBoxesDataset(Dataset):
+    """Shape scenes with one box per visible object, tight around its occlusion-aware rendered mask;
+    item i fixed by (seed, split, i). Objects cut by the border keep the visible part's box; objects
+    hidden entirely have none; `scene.min_objects: 0` gives empty images."""
+
+    channels = 3
+
+    def __init__(
+        self,
+        size: int,
+        split: str = "train",
+        seed: int = 0,
+        image_size: int | Sequence[int] = 128,
+        scene: dict | None = None,
+        class_names: Sequence[str] | None = None,
+    ) -> None:
+        if size < 1:
+            raise ConfigError(f"detection scenes dataset size must be >= 1, got {size}")
+        self.size, self.split, self.seed = size, split, seed
+        self.image_size = _square(image_size)
+        try:
+            self.scene = SceneConfig(size=self.image_size, **(scene or {}))
+        except (TypeError, ValueError) as e:
+            raise ConfigError(f"data.scene: {e}") from e
+        self.class_names = _check_classes(class_names, SHAPE_CLASSES, "shape scenes")
+
+    def __len__(self) -> int:
+        return self.size
+
+    def sample(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(image HxWx3, boxes (N, 4), labels (N,)) of item i."""
+        s = scene_sample(self.seed, self.split, i, self.scene)
+        boxes = np.array([o.box for o in s.objects], np.float32).reshape(-1, 4)
+        return s.image, boxes, np.array([o.class_index - 1 for o in s.objects], np.int64)
+
+    def __getitem__(self, i: int) -> tuple[torch.Tensor, dict]:
+        image, boxes, labels = self.sample(i)
+        h, w = self.image_size
+        return torch.from_numpy(image).permute(2, 0, 1).contiguous(), _target(boxes, labels, orig=(h, w))
+
+    collate_fn = staticmethod(collate)
+
+    def write(self, root: Path, n: int) -> Path:
+        """The first n items as a COCO folder (`images/`, `annotations.json`) that `data=coco` reads."""
+        samples = [(f"{self.split}_{i:06d}", *self.sample(i)) for i in range(min(n, self.size))]
+        write_coco(root, samples, self.class_names)
+        return root
+
+
+class DetectionFolderDataset(Dataset):
+    """Photos with boxes on disk in COCO (`annotations.json` + `images/`) or YOLO (`images/` + `labels/`)
+    layout, letterboxed to `image_size`. Splits: `root/<split>/` in that layout when it exists (a missing
+    `test/` falls back to `val/`), else one folder split 80/10/10 by a stable hash of the file names.
+
+    `repeat` (training only): passes over the photos per epoch, each augmented afresh, so a few hundred
+    photos make an epoch long enough to validate once per epoch. `augment` (training only): box-aware
+    flips, scale and translation jitter and colour jitter (torchvision transforms v2 on
+    `tv_tensors.BoundingBoxes`; boxes are clipped, and dropped when they leave the picture).
+    """
+
+    def __init__(
+        self,
+        root: str,
+        split: str = "train",
+        layout: str = "coco",
+        image_size: int | Sequence[int] = 256,
+        channels: int = 3,
+        augment: bool = False,
+        repeat: int = 1,
+        class_names: Sequence[str] | None = None,
+    ) -> None:
+        if not isinstance(repeat, int) or repeat < 1:
+            raise ConfigError(f"data.repeat must be a positive integer, got {repeat!r}")
+        if layout not in LAYOUTS:
+            raise ConfigError(f"data.layout must be one of {LAYOUTS}, got {layout!r}")
+        if channels not in (1, 3):
+            raise ConfigError(f"data.channels must be 1 or 3, got {channels}")
+        root_path = Path(root)
+        if not root_path.is_dir():
+            raise DataError(f"data.root {root!r} does not exist or is not a directory")
+        folder, filtered = root_path / split, False
+        if not folder.is_dir() and split == "test" and (root_path / "val").is_dir():
+            folder = root_path / "val"
+        elif not folder.is_dir():
+            folder, filtered = root_path, split != "all"
+        if layout == "coco":
+            file = folder / "annotations.json"
+            if not file.is_file():
+                raise DataError(f"{folder}: no annotations.json (COCO layout: annotations.json + images/)")
+            records, names = read_coco(file)
+        else:
+            records, names = read_yolo(folder)
+        if filtered:
+            records = [r for r in records if in_split(r.path.name, split)]
+        if not records:
+            raise DataError(f"{folder}: no images for split {split!r}")
+        self.records: list[BoxedImage] = records
+        self.class_names = _check_classes(class_names, names, str(folder))
+        self.channels, self.image_size = channels, _square(image_size)
+        self.transform = _augmentation() if augment and split == "train" else None
+        self.repeat = repeat if split == "train" else 1
+
+    def __len__(self) -> int:
+        return len(self.records) * self.repeat
+
+    def __getitem__(self, i: int) -> tuple[torch.Tensor, dict]:
+        r = self.records[i % len(self.records)]
+        image = read_image(r.path)
+        array, params = letterbox(image, self.channels, self.image_size)
+        scale, pad_x, pad_y = params
+        boxes = r.boxes * scale + np.array([pad_x, pad_y, pad_x, pad_y], np.float32)
+        x, target = torch.from_numpy(array), _target(boxes, r.labels, r.crowd, params, (r.height, r.width))
+        if self.transform is not None:
+            x, target = self.transform(x, target)
+        return x, target
+
+    collate_fn = staticmethod(collate)
+
+
+def _augmentation() -> Any:
+    from torchvision import tv_tensors
+    from torchvision.transforms import v2
+
+    ops = v2.Compose(
+        [
+            v2.RandomHorizontalFlip(),
+            v2.RandomAffine(degrees=0, translate=(0.1, 0.1), scale=(0.6, 1.4), fill=114 / 255),
+            v2.ColorJitter(brightness=0.3, contrast=0.3, saturation=0.3, hue=0.02),
+            v2.ClampBoundingBoxes(),
+            v2.SanitizeBoundingBoxes(min_size=2, labels_getter=lambda s: (s[1]["labels"], s[1]["crowd"])),
+        ]
+    )
+
+    def apply(x: torch.Tensor, target: dict) -> tuple[torch.Tensor, dict]:
+        boxes = tv_tensors.BoundingBoxes(target["boxes"], format="XYXY", canvas_size=tuple(x.shape[-2:]))
+        sample = {"boxes": boxes, "labels": target["labels"], "crowd": target["crowd"]}
+        x, out = ops(tv_tensors.Image(x), sample)
+        target = dict(
+            target, boxes=out["boxes"].as_subclass(torch.Tensor), labels=out["labels"], crowd=out["crowd"]
+        )
+        return x.as_subclass(torch.Tensor).clamp(0, 1), target
+
+    return apply
