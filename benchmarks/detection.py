@@ -72,7 +72,7 @@ def peer_yolov8n(tmp: Path, seconds: float) -> str:
         ds = ShapeBoxesDataset(n, split, seed=42, image_size=128, scene=_scene())
         write_yolo(tmp / "yolo" / split, [(f"{i:06d}", *ds.sample(i)) for i in range(n)], names)
     spec = {"path": str(tmp / "yolo"), "train": "train/images", "val": "val/images", "test": "test/images"}
-    (tmp / "yolo.yaml").write_text(json.dumps({**spec, "names": dict(enumerate(names))}))
+    (tmp / "yolo.yaml").write_text(json.dumps({**spec, "names": names}))  # JSON is YAML
     model = YOLO("yolov8n.yaml")
     model.train(
         data=str(tmp / "yolo.yaml"),

@@ -10,8 +10,8 @@ augment: true  # box-aware flips, scale/translation and colour jitter on the tra
 repeat: 10     # passes over the training photos per epoch (each augmented afresh): ~80 passes in all
 batch_size: 16
 num_workers: auto
-mean: [0.5, 0.5, 0.5]
-std: [0.25, 0.25, 0.25]
+mean: [0.5]  # one value serves every channel (data.channels=1 for gray)
+std: [0.25]
 train:
   _target_: cvnets.data.detection.DetectionFolderDataset
   root: ${data.root}

@@ -33,6 +33,7 @@ class YOLOv1(nn.Module):
         input_size: int | list[int] = 128,  # fixed: the fully connected head is sized for it
         lambda_coord: float = 5.0,
         lambda_noobj: float = 0.5,
+        dropout: float = 0.5,  # after the first fully connected layer, as in the paper
     ) -> None:
         super().__init__()
         self.s, self.b, self.c = grid, boxes, num_classes
@@ -47,7 +48,7 @@ class YOLOv1(nn.Module):
         self.head = nn.Sequential(
             nn.Linear(c_in * (h // 32) * (w // 32), 512),
             nn.LeakyReLU(0.1, inplace=True),
-            nn.Dropout(0.5),
+            nn.Dropout(dropout),
             nn.Linear(512, grid * grid * (5 * boxes + num_classes)),
         )
 
