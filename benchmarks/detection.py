@@ -10,6 +10,7 @@
    `train.py task=detection data=coco data.root=...` with the defaults, scored on its val split.
 5. Peer: Ultralytics YOLOv8n from scratch (no weights) on the same procedural data in YOLO layout with the
    default run's wall time, when `ultralytics` is installed (bench extra); said plainly when it is not.
+   `python -m benchmarks.detection peer SECONDS` runs the peer alone.
 """
 
 import json
@@ -191,4 +192,7 @@ Command: `.venv/bin/python -m benchmarks.detection` — {time.strftime("%Y-%m-%d
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    if sys.argv[1:2] == ["peer"]:  # the peer alone, e.g. from an environment that has ultralytics
+        print(peer_yolov8n(Path(tempfile.mkdtemp(prefix="cvnets-bench-peer-")), float(sys.argv[2])))
+    else:
+        sys.exit(main())
