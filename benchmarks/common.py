@@ -60,6 +60,24 @@ def run_train(*overrides: str, run_dir: Path) -> float:
     return time.perf_counter() - t
 
 
+def timed_run(task: str, name: str, tmp: Path, *overrides: str) -> dict:
+    """`train.py task overrides` into `tmp/name`, timing every validation: wall time, test metrics, the
+    val curve (ValidationTimer rows) and the run dir."""
+    timer = (
+        "+callbacks.val_timer._target_=benchmarks.common.ValidationTimer",
+        f"+callbacks.val_timer.path={tmp}/{name}.jsonl",
+    )
+    run_dir = tmp / name
+    wall = run_train(task, *overrides, *timer, run_dir=run_dir)
+    curve = [json.loads(line) for line in (tmp / f"{name}.jsonl").read_text().splitlines()]
+    return {
+        "wall": wall,
+        "test": json.loads((run_dir / "metrics.json").read_text()),
+        "curve": curve,
+        "dir": run_dir,
+    }
+
+
 def write_section(name: str, markdown: str) -> None:
     """Replace the section between this benchmark's markers in docs/BENCHMARKS.md (or append it)."""
     start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"

@@ -29,8 +29,8 @@ from benchmarks.common import (
     machine,
     median_time,
     peak_flops,
-    run_train,
     table,
+    timed_run,
     write_section,
 )
 from cvnets.data.detection import ShapeBoxesDataset, collate
@@ -39,22 +39,6 @@ from cvnets.tasks.detection import DetectionTask
 
 RACCOON = REPO.parent / "shared" / "data" / "detection" / "raccoon"
 STEPS = 30
-
-
-def timed_run(name: str, tmp: Path, *overrides: str) -> dict:
-    timer = (
-        "+callbacks.val_timer._target_=benchmarks.common.ValidationTimer",
-        f"+callbacks.val_timer.path={tmp}/{name}.jsonl",
-    )
-    run_dir = tmp / name
-    wall = run_train("task=detection", *overrides, *timer, run_dir=run_dir)
-    curve = [json.loads(line) for line in (tmp / f"{name}.jsonl").read_text().splitlines()]
-    return {
-        "wall": wall,
-        "test": json.loads((run_dir / "metrics.json").read_text()),
-        "curve": curve,
-        "dir": run_dir,
-    }
 
 
 def coco_row(name: str, m: dict) -> tuple[str, str, str]:
@@ -104,9 +88,13 @@ def _scene() -> dict:
 
 def main() -> None:
     tmp = Path(tempfile.mkdtemp(prefix="cvnets-bench-det-"))
-    ours = timed_run("yolo", tmp)
-    v1 = timed_run("yolov1", tmp, "model=yolov1")
-    raccoon = timed_run("raccoon", tmp, "data=coco", f"data.root={RACCOON}") if RACCOON.is_dir() else None
+    ours = timed_run("task=detection", "yolo", tmp)
+    v1 = timed_run("task=detection", "yolov1", tmp, "model=yolov1")
+    raccoon = (
+        timed_run("task=detection", "raccoon", tmp, "data=coco", f"data.root={RACCOON}")
+        if RACCOON.is_dir()
+        else None
+    )
 
     task = DetectionTask.from_checkpoint(ours["dir"] / "checkpoints" / "best.ckpt")
     train = ShapeBoxesDataset(4000, "train", image_size=128, scene=_scene())

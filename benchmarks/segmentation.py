@@ -9,7 +9,6 @@
 4. ONNX Runtime against PyTorch eager latency at batch 1 and 8 (128x128), and generator throughput.
 """
 
-import json
 import tempfile
 import time
 from pathlib import Path
@@ -22,8 +21,8 @@ from benchmarks.common import (
     latency,
     machine,
     plain_throughput,
-    run_train,
     table,
+    timed_run,
     write_section,
 )
 from cvnets.data.segmentation import IGNORE_INDEX, ShapeScenesDataset
@@ -32,22 +31,6 @@ from cvnets.tasks.segmentation import SegmentationTask
 
 STEPS = 40
 PEER = ("hydra.searchpath=[file://benchmarks/configs]", "model=smp_unet", "export=false")
-
-
-def timed_run(name: str, tmp: Path, *overrides: str) -> dict:
-    timer = (
-        "+callbacks.val_timer._target_=benchmarks.common.ValidationTimer",
-        f"+callbacks.val_timer.path={tmp}/{name}.jsonl",
-    )
-    run_dir = tmp / name
-    wall = run_train("task=segmentation", *overrides, *timer, run_dir=run_dir)
-    curve = [json.loads(line) for line in (tmp / f"{name}.jsonl").read_text().splitlines()]
-    return {
-        "wall": wall,
-        "test": json.loads((run_dir / "metrics.json").read_text()),
-        "curve": curve,
-        "dir": run_dir,
-    }
 
 
 def miou_at(curve: list[dict], seconds: float) -> float:
@@ -62,8 +45,8 @@ def loss_fn(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
 def main() -> None:
     tmp = Path(tempfile.mkdtemp(prefix="cvnets-bench-seg-"))
-    ours = timed_run("unet", tmp)
-    peer = timed_run("smp_unet", tmp, *PEER)
+    ours = timed_run("task=segmentation", "unet", tmp)
+    peer = timed_run("task=segmentation", "smp_unet", tmp, *PEER)
     equal = min(ours["curve"][-1]["seconds"], peer["curve"][-1]["seconds"])
 
     task = SegmentationTask.from_checkpoint(ours["dir"] / "checkpoints" / "best.ckpt")

@@ -170,8 +170,9 @@ class DetectionTask(VisionTask):
             )
         return nn.Sequential(Normalize(mean, std), net)
 
-    def detect(self, x: torch.Tensor, nms: dict) -> tuple[torch.Tensor, torch.Tensor]:
-        """(detections (N, max_det, 6), counts (N,)) of a batch in input pixels."""
+    def detect(self, x: torch.Tensor, nms: dict, out: Any = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """(detections (N, max_det, 6), counts (N,)) of a batch in input pixels; `out`: the network's
+        output on `x` when the caller already has it."""
         meta = getattr(self.net, "metadata", None)
         if meta is not None:  # an exported graph (eval.py on .onnx): its own NMS made them final
             if meta.get("cvnets.end_to_end") != "true":
@@ -181,21 +182,22 @@ class DetectionTask(VisionTask):
                 )
             dets = self.net(x)
             return dets, (dets[..., 4] > 0).sum(1)  # padding rows score 0; real ones above the threshold
-        model = self.net[1]
-        return select(*model.decode(self(x)), **nms)
+        return select(*self.net[1].decode(self(x) if out is None else out), **nms)
 
     def step(self, batch: Any, stage: str) -> torch.Tensor:
         x, targets = batch
         on_step = stage == "train"
+        out = None
         if hasattr(self.net, "metadata"):  # an ONNX file has no loss to report
             loss = torch.zeros((), device=x.device)
         else:
-            loss, parts = self.net[1].loss(self(x), targets)
+            out = self(x)
+            loss, parts = self.net[1].loss(out, targets)
             for name, value in parts.items():
                 self.log(f"{stage}/loss_{name}", value, on_step=on_step, on_epoch=True, batch_size=len(x))
         self.log(f"{stage}/loss", loss, on_step=on_step, on_epoch=True, prog_bar=on_step, batch_size=len(x))
         if stage in STAGES:
-            dets, counts = self.detect(x, self.eval_nms)
+            dets, counts = self.detect(x, self.eval_nms, out)  # the same forward pass as the loss
             self.map[f"{stage}_"].update(*_in_image_coordinates(dets, counts, targets))
         return loss
 
