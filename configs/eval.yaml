@@ -1,7 +1,6 @@
 # python eval.py task=<task> ckpt_path=FILE.ckpt|FILE.onnx [data=folder data.root=DIR]
 # python eval.py task=bgs method=mog2|knn|vibe|median [data=cdnet data.root=DIR]   (no checkpoint)
 defaults:
-  - _self_
   - data: digits
   - model: lenet
   - trainer: default
@@ -9,6 +8,7 @@ defaults:
   - hydra: default
   - task: classification
   - debug: null
+  - _self_  # last: eval's precision (below) wins over the task config's training precision
 
 seed: 42
 ckpt_path: null  # a .ckpt or .onnx; or, for tasks with classical methods, method=NAME instead
