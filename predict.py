@@ -13,6 +13,7 @@ import json
 import os
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -59,7 +60,9 @@ def predict(cfg: DictConfig) -> int:
         raise ConfigError(f"batch_size must be a positive integer, got {batch_size!r}")
     model = load_model(ckpt_path)
     if model.decoder.stream is not None:  # the model reads videos: the input is one frame sequence
-        return predict_sequence(model, Path(str(cfg.input)), cfg)
+        single = isinstance(cfg.input, str | Path)  # else a list of frame files: input=[a.png,b.png]
+        source = Path(str(cfg.input)) if single else [Path(str(p)) for p in cfg.input]
+        return predict_sequence(model, source, cfg)
     files = expand_inputs(str(cfg.input))
     annotations = None
     if cfg.get("annotations"):
@@ -108,29 +111,48 @@ def predict(cfg: DictConfig) -> int:
     return len(errors)
 
 
-def predict_sequence(model: Any, source: Path, cfg: DictConfig) -> int:
-    """Stream a video file, animated GIF or folder of frames through the model, frame by frame in order.
+def _listed_frames(files: list[Path]) -> Iterator[tuple[str, np.ndarray]]:
+    for path in files:
+        yield path.stem, np.asarray(read_image(path).convert("RGB"))
 
-    Writes each frame's pictures (`bin000001.png`: a mask, CDnet's result naming) and an overlay video
-    (`overlay.mp4` for a video file, `overlay.gif` otherwise), prints a line per frame and the frame rate.
+
+def predict_sequence(model: Any, source: Path | list[Path], cfg: DictConfig) -> int:
+    """Stream a video file, animated GIF, folder of frames or list of frame files through the model in
+    order (flow: each consecutive pair).
+
+    Writes each result's pictures and files, numbered from 1 (bgs: `bin000001.png`, CDnet's naming, for
+    frame 1; flow: `flow000001.png` and `.flo` for frames 1 -> 2), and an overlay video (`overlay.mp4` for a
+    video file, `overlay.gif` otherwise); prints a line per result and the rate.
     """
-    if not source.exists():
-        raise CvnetsError(f"input {source}: no such file or folder")
+    if isinstance(source, list):
+        missing = [str(p) for p in source if not p.is_file()]
+        if missing:
+            raise CvnetsError(f"input: no such file {missing[0]}")
+        frames, is_video = _listed_frames(source), False
+    else:
+        if not source.exists():
+            raise CvnetsError(f"input {source}: no such file or folder")
+        frames = read_frames(source)
+        is_video = source.is_file() and source.suffix.lower() in VIDEO_SUFFIXES
     pictures_dir = Path(cfg.pictures_dir)
     pictures_dir.mkdir(parents=True, exist_ok=True)
-    is_video = source.is_file() and source.suffix.lower() in VIDEO_SUFFIXES
     overlay_path = pictures_dir / ("overlay.mp4" if is_video else "overlay.gif")
     predictor = model.stream()
+    decoder = model.decoder
     records: list[dict[str, Any]] = []
-    busy, start = 0.0, time.perf_counter()
-    with FrameWriter(overlay_path, frame_rate(source) or 25.0) as writer:
-        for number, (name, frame) in enumerate(read_frames(source), 1):
+    busy, start, count = 0.0, time.perf_counter(), 0
+    with FrameWriter(
+        overlay_path, (None if isinstance(source, list) else frame_rate(source)) or 25.0
+    ) as writer:
+        for count, (name, frame) in enumerate(frames, 1):  # noqa: B007 (count is reported below)
             tick = time.perf_counter()
             result = predictor.apply(frame)
             busy += time.perf_counter() - tick
-            pictures = model.render(result, frame)
+            if result is None:  # e.g. the first frame of a flow sequence
+                continue
+            number = len(records) + 1
             files = {}
-            for kind, picture in pictures.items():
+            for kind, picture in model.render(result, frame).items():
                 if kind == "overlay":
                     writer.write(np.asarray(picture))
                     continue
@@ -139,6 +161,8 @@ def predict_sequence(model: Any, source: Path, cfg: DictConfig) -> int:
                 )
                 picture.save(file)
                 files[kind] = str(file)
+            if decoder.write is not None:
+                files.update(decoder.write(result, pictures_dir, number))
             print(f"{name}\t{model.summarize(result)}")
             json_part = {k: v for k, v in result.items() if not isinstance(v, np.ndarray)}
             records.append({"frame": name, **json_part, "files": files})
@@ -146,19 +170,20 @@ def predict_sequence(model: Any, source: Path, cfg: DictConfig) -> int:
     n = len(records)
     output_file = Path(cfg.output_file)
     output_file.parent.mkdir(parents=True, exist_ok=True)
+    rate = n / busy if busy else None
     report = {
         "model": str(cfg.ckpt_path),
         "task": model.info.task,
-        "input": str(source),
+        "input": str(source) if not isinstance(source, list) else [str(p) for p in source],
         "overlay": str(overlay_path),
-        "frames_per_second": n / busy if busy else None,
+        f"{decoder.unit}_per_second": rate,
         "predictions": records,
         "errors": [],
     }
     output_file.write_text(json.dumps(report, indent=2) + "\n")
     print(
-        f"{n} frames: {n / max(busy, 1e-9):.1f} frames/s (background model and network), "
-        f"{n / max(total, 1e-9):.1f} frames/s with reading and writing; "
+        f"{n} {decoder.unit} from {count} frames: {n / max(busy, 1e-9):.1f} {decoder.unit}/s (model), "
+        f"{n / max(total, 1e-9):.1f} {decoder.unit}/s with reading and writing; "
         f"wrote {output_file} and {overlay_path}"
     )
     return 0

@@ -2,12 +2,13 @@
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 from PIL import Image
 
-from cvnets.runtime import bgs, classification, detection, segmentation
+from cvnets.runtime import bgs, classification, detection, flow, segmentation
 from cvnets.runtime.metadata import ModelInfo
 
 
@@ -35,11 +36,17 @@ class Decoder:
     # `prepare` and `predict` serve single-input tasks; others feed `OnnxModel.run` a mapping by name.
     inputs: tuple[str, ...] = ("image",)
     # Tasks whose input is a frame sequence (a video): the model -> a stateful object whose
-    # `apply(frame)` returns a result per frame in order, and `reset()` starts another sequence.
+    # `apply(frame)` returns a result per frame in order (None while it has none yet: flow's first
+    # frame), and `reset()` starts another sequence.
     stream: Callable[[Any], Any] | None = None
     # Fields with their own results format (detection: COCO results): predict.py's records, an optional
     # annotation file's content and the model's ModelInfo -> what predictions.json holds.
     results: Callable[[list[dict[str, Any]], Any, ModelInfo], Any] | None = None
+    # A stream result's own data files (flow: `.flo`) beside its pictures: (result, folder, result number
+    # from 1) -> the paths written, by kind.
+    write: Callable[[Mapping[str, Any], Path, int], dict[str, str]] | None = None
+    # What one result of a stream is, for rates ("frames/s", "pairs/s").
+    unit: str = "frames"
 
 
 DECODERS: dict[str, Decoder] = {
@@ -74,5 +81,17 @@ DECODERS: dict[str, Decoder] = {
         render=bgs.render,
         inputs=bgs.INPUTS,
         stream=bgs.stream,
+    ),
+    "flow": Decoder(
+        flow.OUTPUTS,
+        None,
+        None,
+        flow.summarize,
+        check=flow.check,
+        render=flow.render,
+        inputs=flow.INPUTS,
+        stream=flow.stream,
+        write=flow.write,
+        unit="pairs",
     ),
 }

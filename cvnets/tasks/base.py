@@ -11,6 +11,7 @@ from typing import Any, Self
 import lightning as L
 import numpy as np
 import torch
+import torch.nn.functional as F
 from hydra.utils import get_class, instantiate
 from torch import nn
 
@@ -192,6 +193,18 @@ class VisionTask(L.LightningModule):
         task = cls(**ckpt["hyper_parameters"])
         task.load_state_dict(ckpt["state_dict"])
         return task.eval()
+
+
+def resized_examples(inputs: tuple[torch.Tensor, ...], multiple: int) -> list[tuple[torch.Tensor, ...]]:
+    """Export-check inputs of a graph with dynamic height and width: batch 1 at the inputs' size, and
+    batch 3 resized to a second size (also multiples of `multiple`), so both axes are really dynamic."""
+    h, w = inputs[0].shape[-2:]
+    h2, w2 = (
+        max(multiple, (h + h // 2) // multiple * multiple),
+        max(multiple, (w - multiple) // multiple * multiple),
+    )
+    other = tuple(F.interpolate(x[:3], size=(h2, w2), mode="bilinear", align_corners=False) for x in inputs)
+    return [tuple(x[:1] for x in inputs), other]
 
 
 def _channels_last(inputs: Any) -> Any:

@@ -16,7 +16,7 @@ from cvnets.data.formats.cdnet import MOTION, STATIC
 from cvnets.errors import ConfigError, CvnetsError
 from cvnets.metrics.cdnet import CDnetMetrics
 from cvnets.models import Normalize
-from cvnets.tasks.base import ExportSpec, VisionTask
+from cvnets.tasks.base import ExportSpec, VisionTask, resized_examples
 from cvnets.visualize import bgs_panel, save_png
 
 INPUT_NAMES = ["frame", "empty_background", "recent_background"]
@@ -219,13 +219,7 @@ class BackgroundSubtractionTask(VisionTask):
 
     def export_examples(self, inputs: tuple[torch.Tensor, ...]) -> list[tuple[torch.Tensor, ...]]:
         """Batch 1 at the data's size and batch 3 at a second size, multiples of what the net needs."""
-        m = self.size_multiple
-        h, w = inputs[0].shape[-2:]
-        h2, w2 = max(m, (h + h // 2) // m * m), max(m, (w - m) // m * m)
-        other = tuple(
-            F.interpolate(x[:3], size=(h2, w2), mode="bilinear", align_corners=False) for x in inputs
-        )
-        return [tuple(x[:1] for x in inputs), other]
+        return resized_examples(inputs, self.size_multiple)
 
     def export_spec(self, examples: list[Any]) -> ExportSpec:
         if self.method_name is not None:
