@@ -9,6 +9,8 @@ import torch
 from PIL import Image, ImageDraw
 from torchvision.utils import make_grid
 
+from cvnets.runtime.flow import flow_to_color
+
 GREEN, RED, WHITE = (60, 200, 60), (230, 60, 60), (255, 255, 255)
 
 
@@ -223,3 +225,38 @@ def precision_recall_image(
         ap = float(precision.mean())
         draw.text((x0 + size + 8, y0 + 14 * k), f"{name} {ap:.3f}", fill=colour)
     return img
+
+
+def flow_panel(rows: Sequence[Sequence[torch.Tensor]]) -> Image.Image:
+    """Optical flow: per row frame 1 | frame 2 | true flow | predicted flow | EPE (white = 5 px or more).
+
+    Both flows of a row share one colour scale (the largest true motion of that row, printed on it), so
+    their colours compare; black marks pixels without ground truth.
+    """
+    tiles, scales = [], []
+    for a, b, flow, pred, valid in rows:
+        v = valid.cpu().numpy()
+        gt = flow.cpu().numpy().transpose(1, 2, 0).copy()
+        gt[~v] = np.inf
+        pr = pred.detach().float().cpu().numpy().transpose(1, 2, 0)
+        scale = float(np.hypot(*flow.cpu().numpy())[v].max()) if v.any() else 1.0
+        epe = np.clip(np.hypot(*(pred.detach().float().cpu() - flow.cpu()).numpy()) / 5.0, 0, 1) * v
+        images = [flow_to_color(gt, scale), flow_to_color(pr, scale)]
+        as_tensor = [torch.from_numpy(x).permute(2, 0, 1).float() / 255 for x in images]
+        err = torch.from_numpy(epe).float().expand(3, -1, -1)
+        tiles += [a.cpu().float(), b.cpu().float(), *as_tensor, err]
+        scales.append(scale)
+    grid = to_pil(make_grid(torch.stack(tiles), nrow=5, padding=2, pad_value=0.3))
+    header = Image.new("RGB", (grid.width, 14), (40, 40, 40))
+    draw = ImageDraw.Draw(header)
+    w = grid.width // 5
+    for k, name in enumerate(("frame 1", "frame 2", "true flow", "predicted", "EPE (0-5 px)")):
+        draw.text((k * w + 4, 1), name, fill=WHITE)
+    out = Image.new("RGB", (grid.width, grid.height + 14))
+    out.paste(header, (0, 0))
+    out.paste(grid, (0, 14))
+    draw = ImageDraw.Draw(out)
+    h = (grid.height - 2) // max(1, len(rows))
+    for r, scale in enumerate(scales):
+        draw.text((2 * w + 6, 14 + r * h + 4), f"max {scale:.1f} px", fill=WHITE)
+    return out

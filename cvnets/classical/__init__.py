@@ -1,3 +1,6 @@
-"""Classical background subtraction (MOG2, KNN, ViBe, temporal median): the baselines the learned model is
-compared against. Each takes one video's uint8 RGB frames in order and returns uint8 masks, 255 = foreground.
+"""Classical baselines the learned models are compared against, scored by the same evaluation code.
+
+`bgs`: background subtraction (MOG2, KNN, ViBe, temporal median), one video's uint8 RGB frames in order ->
+uint8 masks, 255 = foreground. `flow`: optical flow (OpenCV's DIS at its presets, Farneback), a pair of
+uint8 RGB frames -> float32 (H, W, 2) flow in pixels.
 """

@@ -1,0 +1,46 @@
+# FlyingChairs-style procedural pairs (cvnets.data.synthetic.flow): textured layers, each with its own
+# affine motion, exact flow and occlusion. Pair i of a split is fixed by (seed, split, i).
+_target_: cvnets.data.DataModule
+image_size: [96, 128]  # (H, W)
+batch_size: 8
+num_workers: auto      # loader processes; auto: none on <= 2 cores, else cores - 2 (max 8)
+mean: [0.45, 0.45, 0.45]
+std: [0.25, 0.25, 0.25]
+flow:  # cvnets.data.synthetic.flow.FlowConfig
+  min_objects: 2
+  max_objects: 6
+  min_scale: 0.15       # object extent, fraction of min(H, W)
+  max_scale: 0.6
+  max_motion: 0.15      # largest translation, fraction of the width
+  large_motion: 0.1     # share of layers moving up to 2 x max_motion
+  background_motion: 0.5
+  max_rotation: 10.0    # degrees
+  max_zoom: 0.1
+  max_shear: 0.05
+  thin: 0.3             # chance of a thin bar among the objects
+  brightness: 0.08      # frame-2 lighting change
+  contrast: 0.1
+  blur: 0.2
+  noise: 0.01
+  texture_strength: 1.0
+train:
+  _target_: cvnets.data.flow.ProceduralFlowDataset
+  split: train
+  size: 40000
+  seed: ${seed}
+  image_size: ${data.image_size}
+  flow: ${data.flow}
+val:
+  _target_: cvnets.data.flow.ProceduralFlowDataset
+  split: val
+  size: 200
+  seed: ${seed}
+  image_size: ${data.image_size}
+  flow: ${data.flow}
+test:
+  _target_: cvnets.data.flow.ProceduralFlowDataset
+  split: test
+  size: 500
+  seed: ${seed}
+  image_size: ${data.image_size}
+  flow: ${data.flow}

@@ -1,0 +1,35 @@
+# @package _global_
+# Optical flow: procedural layered pairs with exact flow, PWC-Net-lite (or model=flownet_s), EPE metrics.
+# Classical methods: eval.py task=flow method=dis_fast|dis_medium|farneback (no checkpoint).
+defaults:
+  - override /data: flow_pairs
+  - override /model: pwc_lite
+
+task_name: flow
+headline: epe   # mean end-point error in pixels over valid pixels, per pair then averaged; lower is better
+headline_mode: min
+folder:  # what data=folder reads for this task: FlyingChairs, Middlebury, Sintel or KITTI 2015 layouts
+  dataset: cvnets.data.flow.FlowFolderDataset
+  image_size: [256, 320]  # training crops when fine-tuning; evaluation reads each pair at its own size
+  channels: 3
+
+trainer:
+  max_epochs: 1              # one pass over data.train.size procedural pairs (new pairs beat repeats)
+  val_check_interval: 0.25   # validate (and keep the best checkpoint) four times during the pass
+  precision: bf16-mixed      # autocast: faster on CPUs with bf16 and on recent GPUs; export stays fp32
+  gradient_clip_val: 1.0
+
+module:
+  _target_: cvnets.tasks.flow.FlowTask
+  loss: epe                  # multi-scale EPE on flow / 20; robust: (|du| + |dv| + 0.01)^0.4 for fine-tuning
+  loss_weights: [0.005, 0.01, 0.02, 0.08, 0.32]  # finest to coarsest prediction (the papers' weights)
+  channels_last: true
+  optimizer:
+    _target_: torch.optim.AdamW
+    lr: 0.001
+    weight_decay: 0.0001
+  scheduler:
+    _target_: torch.optim.lr_scheduler.OneCycleLR
+    max_lr: ${module.optimizer.lr}
+    pct_start: 0.1
+    interval: step

@@ -1,0 +1,269 @@
+"""Optical flow networks: PWC-Net-lite (Sun et al. 2018) and FlowNetS (Dosovitskiy et al. 2015).
+
+Both take two normalized frames (N, 3, H, W), H and W multiples of `size_multiple`, and return flow
+predictions finest first, each (N, 2, h, w) at its own resolution in units of 20 input pixels (the
+papers' target scaling). The finest is at 1/4 of the input; `FlowNetwork` upsamples it to pixels.
+Everything is plain PyTorch that exports to ONNX: the cost volume is shifted slices, warping is
+grid_sample on a grid built by hand.
+"""
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+FLOW_SCALE = 20.0  # predictions are flow / 20, as both papers train them
+
+
+def conv(
+    cin: int, cout: int, k: int = 3, stride: int = 1, dilation: int = 1, act: bool = True, norm: bool = False
+) -> nn.Module:
+    """Conv -> [BatchNorm] -> LeakyReLU(0.1), the papers' activation; `act=False`: the conv alone."""
+    layer = nn.Conv2d(cin, cout, k, stride, padding=dilation * (k - 1) // 2, dilation=dilation, bias=not norm)
+    if not act:
+        return layer
+    parts = [layer, nn.BatchNorm2d(cout)] if norm else [layer]
+    return nn.Sequential(*parts, nn.LeakyReLU(0.1))
+
+
+def init_weights(module: nn.Module, heads: list[nn.Module]) -> None:
+    """He initialisation for LeakyReLU(0.1) (as the papers' MSRA init): PyTorch's default shrinks the
+    features level by level, so the cost volume starts near zero and PWC-Net barely learns. The flow
+    `heads` start at zero, so the first predictions are zero flow rather than noise of tens of pixels."""
+    for m in module.modules():
+        if isinstance(m, nn.Conv2d | nn.ConvTranspose2d):
+            nn.init.kaiming_normal_(m.weight, a=0.1, nonlinearity="leaky_relu")
+            if m.bias is not None:
+                nn.init.zeros_(m.bias)
+    for head in heads:
+        nn.init.normal_(head.weight, std=1e-3)
+
+
+def correlation(f1: torch.Tensor, f2: torch.Tensor, max_displacement: int) -> torch.Tensor:
+    """Cost volume (N, (2d+1)^2, H, W), float32: mean over channels of f1 * f2 shifted by (dy, dx),
+    |dy|, |dx| <= d, zero where the shift leaves the image; channel (dy + d) * (2d + 1) + (dx + d).
+
+    Shifted slices of the zero-padded f2. Training runs them in `_Correlation`, whose backward accumulates
+    into one buffer (3x faster than autograd's per-slice gradients on CPU); export traces the plain loop.
+    """
+    f1, f2 = f1.float(), f2.float()
+    if torch.onnx.is_in_onnx_export() or not (f1.requires_grad or f2.requires_grad):
+        return _correlation(f1, F.pad(f2, (max_displacement,) * 4), max_displacement)
+    return _Correlation.apply(f1, f2, max_displacement)
+
+
+def _correlation(f1: torch.Tensor, padded: torch.Tensor, d: int) -> torch.Tensor:
+    h, w = f1.shape[-2:]
+    k = 2 * d + 1
+    return torch.cat(
+        [
+            (f1 * padded[:, :, dy : dy + h, dx : dx + w]).mean(1, keepdim=True)
+            for dy in range(k)
+            for dx in range(k)
+        ],
+        1,
+    )
+
+
+class _Correlation(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, f1: torch.Tensor, f2: torch.Tensor, d: int) -> torch.Tensor:
+        padded = F.pad(f2, (d, d, d, d))
+        ctx.save_for_backward(f1, padded)
+        ctx.d = d
+        return _correlation(f1, padded, d)
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, None]:
+        f1, padded = ctx.saved_tensors
+        d, k = ctx.d, 2 * ctx.d + 1
+        h, w = f1.shape[-2:]
+        grad = grad / f1.shape[1]
+        g1, gp = torch.zeros_like(f1), torch.zeros_like(padded)
+        for dy in range(k):
+            for dx in range(k):
+                g = grad[:, dy * k + dx].unsqueeze(1)
+                g1.addcmul_(g, padded[:, :, dy : dy + h, dx : dx + w])
+                gp[:, :, dy : dy + h, dx : dx + w].addcmul_(g, f1)
+        return g1, gp[:, :, d : d + h, d : d + w], None
+
+
+def warp(x: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
+    """Sample x (N, C, H, W) at (p + flow(p)) bilinearly, flow in pixels of x; zero outside the image.
+
+    In float32 whatever the autocast: in bf16 a pixel coordinate of 100 is only good to 0.5 px."""
+    x, flow = x.float(), flow.float()
+    n, _, h, w = x.shape
+    ys = torch.arange(h, dtype=x.dtype, device=x.device).view(1, h, 1).expand(n, h, w)
+    xs = torch.arange(w, dtype=x.dtype, device=x.device).view(1, 1, w).expand(n, h, w)
+    gx = (xs + flow[:, 0]) * (2.0 / max(w - 1, 1)) - 1.0
+    gy = (ys + flow[:, 1]) * (2.0 / max(h - 1, 1)) - 1.0
+    grid = torch.stack([gx, gy], -1)
+    return F.grid_sample(x, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
+
+
+def upsample_flow(flow: torch.Tensor, factor: int) -> torch.Tensor:
+    """Bilinear upsampling of a flow field; values stay in their units (the caller rescales pixels)."""
+    return F.interpolate(flow, scale_factor=factor, mode="bilinear", align_corners=False)
+
+
+class PWCLite(nn.Module):
+    """PWC-Net, small: a shared feature pyramid (1/2 .. 1/2^levels), at each level from the coarsest to
+    1/4 the second frame's features warped by the upsampled coarser flow, a cost volume of radius
+    `max_displacement`, and a decoder that predicts a residual flow; a dilated context network refines the
+    1/4 flow (Sun et al. 2018, with lighter decoders and fewer channels)."""
+
+    def __init__(
+        self,
+        channels: tuple[int, ...] = (16, 32, 64, 96, 128),
+        decoder: tuple[int, ...] = (96, 64, 32),
+        max_displacement: int = 4,
+        context: tuple[int, ...] = (64, 64, 48, 32),
+        soft_argmax: float = 20.0,
+        norm: bool = False,
+        in_channels: int = 3,
+    ) -> None:
+        super().__init__()
+        channels = tuple(channels)
+        if len(channels) < 3:
+            raise ValueError(f"PWCLite needs at least 3 pyramid levels (channels), got {channels}")
+        self.levels = len(channels)
+        self.output_stride = 4  # the finest prediction, at pyramid level 1/4
+        self.size_multiple = 2**self.levels
+        self.min_size = self.size_multiple
+        self.d = max_displacement
+        self.use_soft_argmax = soft_argmax > 0
+        self.pyramid = nn.ModuleList()
+        cin = in_channels
+        for c in channels:
+            self.pyramid.append(
+                nn.Sequential(conv(cin, c, stride=2, norm=norm), conv(c, c, norm=norm), conv(c, c, norm=norm))
+            )
+            cin = c
+        ncost = (2 * max_displacement + 1) ** 2
+        r = torch.arange(-max_displacement, max_displacement + 1, dtype=torch.float32)
+        offsets = torch.stack(torch.meshgrid(r, r, indexing="ij")[::-1], 0).reshape(2, ncost, 1, 1)
+        self.register_buffer("offsets", offsets, persistent=False)  # (dx, dy) of each cost channel
+        self.log_sharpness = nn.Parameter(torch.full((len(channels) - 1,), math.log(max(soft_argmax, 1e-3))))
+        self.decoders = nn.ModuleList()
+        for c in channels[1:]:  # levels 1/4 .. coarsest
+            layers, cin = [], ncost + c + 2
+            for width in decoder:
+                layers.append(conv(cin, width, norm=norm))
+                cin = width
+            self.decoders.append(
+                nn.ModuleDict({"body": nn.Sequential(*layers), "flow": conv(cin, 2, act=False)})
+            )
+        layers, cin = [], decoder[-1] + 2
+        for width, dilation in zip(context, (1, 2, 4, 8, 16, 1), strict=False):
+            layers.append(conv(cin, width, dilation=dilation, norm=norm))
+            cin = width
+        layers.append(conv(cin, 2, act=False))
+        self.context = nn.Sequential(*layers)
+        init_weights(self, [d["flow"] for d in self.decoders] + [self.context[-1]])
+
+    def _features(self, x: torch.Tensor) -> list[torch.Tensor]:
+        out = []
+        for level in self.pyramid:
+            x = level(x)
+            out.append(x)
+        return out
+
+    def forward(self, image1: torch.Tensor, image2: torch.Tensor) -> list[torch.Tensor]:
+        n = image1.shape[0]
+        feats = self._features(torch.cat([image1, image2], 0))  # one pass over both frames
+        preds: list[torch.Tensor] = []
+        flow = None
+        hidden = None
+        for i in range(self.levels - 1, 0, -1):  # coarsest .. 1/4 (pyramid index 1)
+            f1, f2 = feats[i][:n], feats[i][n:]
+            if flow is None:  # flow stays float32 under autocast: it accumulates over the levels
+                flow = f1.new_zeros(n, 2, *f1.shape[-2:], dtype=torch.float32)
+                warped = f2
+            else:
+                flow = upsample_flow(flow, 2)
+                warped = warp(f2, flow * (FLOW_SCALE / 2 ** (i + 1)))
+            raw = correlation(f1, warped, self.d)
+            if self.use_soft_argmax:  # the best match under the cost volume, a flow from the first step
+                weights = torch.softmax(raw * self.log_sharpness[i - 1].exp(), 1)
+                match = (weights.unsqueeze(1) * self.offsets).sum(2)  # (N, 2, h, w) in level pixels
+                flow = flow + match * (2 ** (i + 1) / FLOW_SCALE)
+            cost = F.leaky_relu(raw, 0.1)
+            decoder = self.decoders[i - 1]
+            hidden = decoder["body"](torch.cat([cost, f1, flow], 1))
+            flow = flow + decoder["flow"](hidden).float()
+            preds.append(flow)
+        flow = flow + self.context(torch.cat([hidden, flow], 1)).float()
+        preds[-1] = flow
+        return preds[::-1]
+
+
+class FlowNetS(nn.Module):
+    """FlowNetSimple: both frames stacked as 6 channels into one encoder (to 1/64), a decoder of
+    up-convolutions with skip connections and a flow prediction at each scale from 1/64 to 1/4
+    (Dosovitskiy et al. 2015). `width` scales its channels (1.0 is the paper's 64 .. 1024)."""
+
+    def __init__(self, width: float = 0.25, in_channels: int = 3) -> None:
+        super().__init__()
+        c = [max(8, round(v * width)) for v in (64, 128, 256, 512, 1024)]
+        self.size_multiple = self.min_size = 64
+        self.output_stride = 4  # flow2, the finest prediction
+        self.conv1 = conv(2 * in_channels, c[0], 7, 2)
+        self.conv2 = conv(c[0], c[1], 5, 2)
+        self.conv3 = nn.Sequential(conv(c[1], c[2], 5, 2), conv(c[2], c[2]))
+        self.conv4 = nn.Sequential(conv(c[2], c[3], 3, 2), conv(c[3], c[3]))
+        self.conv5 = nn.Sequential(conv(c[3], c[3], 3, 2), conv(c[3], c[3]))
+        self.conv6 = nn.Sequential(conv(c[3], c[4], 3, 2), conv(c[4], c[4]))
+        skips = [c[3], c[3], c[2], c[1]]  # conv5, conv4, conv3, conv2 outputs
+        ups = [c[3], c[2], c[1], c[0]]  # deconv5 .. deconv2 widths
+        self.predict = nn.ModuleList([conv(c[4], 2, act=False)])
+        self.deconv = nn.ModuleList()
+        self.upflow = nn.ModuleList()
+        cin = c[4]
+        for skip, up in zip(skips, ups, strict=True):
+            self.deconv.append(nn.Sequential(nn.ConvTranspose2d(cin, up, 4, 2, 1), nn.LeakyReLU(0.1)))
+            self.upflow.append(nn.ConvTranspose2d(2, 2, 4, 2, 1, bias=False))
+            cin = skip + up + 2
+            self.predict.append(conv(cin, 2, act=False))
+        init_weights(self, list(self.predict))
+
+    def forward(self, image1: torch.Tensor, image2: torch.Tensor) -> list[torch.Tensor]:
+        c1 = self.conv1(torch.cat([image1, image2], 1))
+        c2 = self.conv2(c1)
+        c3 = self.conv3(c2)
+        c4 = self.conv4(c3)
+        c5 = self.conv5(c4)
+        x = self.conv6(c5)
+        flow = self.predict[0](x)
+        preds = [flow]
+        for skip, deconv, upflow, predict in zip(
+            (c5, c4, c3, c2), self.deconv, self.upflow, self.predict[1:], strict=True
+        ):
+            x = torch.cat([skip, deconv(x), upflow(flow)], 1)
+            flow = predict(x)
+            preds.append(flow)
+        return preds[::-1]
+
+
+class FlowNetwork(nn.Module):
+    """`Normalize -> model` on each frame; `forward` gives the flow in pixels at the input resolution,
+    `predictions` the model's multi-scale outputs (finest first, flow / 20) for the loss."""
+
+    def __init__(self, normalize: nn.Module, model: nn.Module) -> None:
+        super().__init__()
+        self.normalize, self.model = normalize, model
+
+    @property
+    def size_multiple(self) -> int:
+        return int(self.model.size_multiple)
+
+    def predictions(self, image1: torch.Tensor, image2: torch.Tensor) -> list[torch.Tensor]:
+        return self.model(self.normalize(image1), self.normalize(image2))
+
+    def to_pixels(self, finest: torch.Tensor) -> torch.Tensor:
+        """The finest prediction (at 1/`output_stride`) upsampled to the input size and scaled to pixels."""
+        return upsample_flow(finest.float(), self.model.output_stride) * FLOW_SCALE
+
+    def forward(self, image1: torch.Tensor, image2: torch.Tensor) -> torch.Tensor:
+        return self.to_pixels(self.predictions(image1, image2)[0])

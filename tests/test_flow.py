@@ -1,0 +1,287 @@
+"""Optical flow: the generator's exactness, .flo and KITTI files, the layouts on disk, the cost volume,
+the metric on hand-made fields, and the whole life of a model through the real entry points."""
+
+import json
+
+import cv2
+import numpy as np
+import onnx
+import pytest
+import torch
+from helpers import SMOKE, metrics, run_entry
+from PIL import Image
+
+from cvnets.data.flow import FlowFolderDataset, ProceduralFlowDataset
+from cvnets.data.formats.flow import read_kitti_flow, write_kitti_flow
+from cvnets.data.synthetic.flow import FlowConfig, flow_pair
+from cvnets.errors import DataError
+from cvnets.metrics.flow import FlowMetrics
+from cvnets.models.flow import FlowNetS, PWCLite, _correlation, correlation, warp
+from cvnets.runtime import load_model
+from cvnets.runtime.flow import estimate, flow_to_color, read_flo, write_flo
+from cvnets.tasks.flow import multiscale_loss
+
+CLEAN = FlowConfig(size=(64, 96), brightness=0, contrast=0, blur=0, noise=0)
+
+
+# ------------------------------------------------------------------------------------------- generator
+def test_warping_frame2_back_by_the_true_flow_gives_frame1():
+    for i in range(6):
+        p = flow_pair(0, "test", i, CLEAN)
+        h, w = p.flow.shape[:2]
+        ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+        back = cv2.remap(p.frame2, xs + p.flow[..., 0], ys + p.flow[..., 1], cv2.INTER_LINEAR)
+        err = np.abs(back - p.frame1).max(2)[~p.occluded]
+        still = np.abs(p.frame2 - p.frame1).max(2)[~p.occluded]  # what a wrong (zero) flow leaves
+        # Exact up to resampling (frame 2 is bilinear, sampled bilinearly again) and anti-aliased edges.
+        assert np.median(err) < 0.01 and np.percentile(err, 90) < 0.1, i
+        assert err.mean() < 0.25 * still.mean(), i
+        # The occlusion mask holds what leaves the frame.
+        x2, y2 = xs + p.flow[..., 0], ys + p.flow[..., 1]
+        outside = (x2 < -0.5) | (x2 > w - 0.5) | (y2 < -0.5) | (y2 > h - 0.5)
+        assert p.occluded[outside].all()
+
+
+def test_pairs_are_deterministic_and_move():
+    a, b = flow_pair(3, "train", 5), flow_pair(3, "train", 5)
+    assert np.array_equal(a.frame2, b.frame2) and np.array_equal(a.flow, b.flow)
+    assert not np.array_equal(a.flow, flow_pair(3, "val", 5).flow)
+    magnitudes = [np.hypot(*flow_pair(0, "train", i).flow.transpose(2, 0, 1)).max() for i in range(20)]
+    assert 2 < np.median(magnitudes) < 0.3 * 128 and max(magnitudes) > 0.1 * 128
+    (x1, _), flow, valid, _, has_occ = ProceduralFlowDataset(4, "val")[0]
+    assert x1.shape == (3, 96, 128) and flow.shape == (2, 96, 128) and valid.all() and has_occ
+
+
+# ---------------------------------------------------------------------------------------------- files
+def test_flo_round_trip_and_errors(tmp_path):
+    flow = np.random.default_rng(0).normal(0, 5, (7, 9, 2)).astype(np.float32)
+    flow[2, 3] = 1e10  # Middlebury's unknown value
+    path = write_flo(tmp_path / "a.flo", flow)
+    assert np.array_equal(read_flo(path), flow)
+    (tmp_path / "bad.flo").write_bytes(b"PIEX" + bytes(8))
+    with pytest.raises(DataError, match=r"bad\.flo.*magic"):
+        read_flo(tmp_path / "bad.flo")
+    (tmp_path / "short.flo").write_bytes(path.read_bytes()[:-8])
+    with pytest.raises(DataError, match=r"short\.flo.*bytes"):
+        read_flo(tmp_path / "short.flo")
+
+
+def test_kitti_png_round_trip_keeps_invalid_pixels(tmp_path):
+    rng = np.random.default_rng(1)
+    flow = np.rint(rng.normal(0, 20, (5, 8, 2)) * 64) / 64
+    valid = rng.random((5, 8)) > 0.3
+    got, got_valid = read_kitti_flow(write_kitti_flow(tmp_path / "000000_10.png", flow, valid))
+    assert np.array_equal(got_valid, valid) and np.allclose(got[valid], flow[valid])
+
+
+def _frames(folder, names, size=(40, 48)):
+    folder.mkdir(parents=True, exist_ok=True)
+    for name in names:
+        Image.fromarray(np.zeros((*size, 3), np.uint8)).save(folder / name)
+
+
+def test_folder_reads_every_layout_and_names_a_missing_partner(tmp_path):
+    zeros = np.zeros((40, 48, 2), np.float32)
+    chairs = tmp_path / "chairs"
+    _frames(chairs, ["00001_img1.ppm", "00001_img2.ppm"])
+    write_flo(chairs / "00001_flow.flo", zeros)
+    mb = tmp_path / "middlebury"
+    _frames(mb / "other-data" / "Venus", ["frame10.png", "frame11.png"])
+    (mb / "other-gt-flow" / "Venus").mkdir(parents=True)
+    unknown = zeros.copy()
+    unknown[0, :] = 1e9
+    write_flo(mb / "other-gt-flow" / "Venus" / "flow10.flo", unknown)
+    sintel = tmp_path / "sintel" / "training"
+    _frames(sintel / "clean" / "alley_1", ["frame_0001.png", "frame_0002.png", "frame_0003.png"])
+    (sintel / "flow" / "alley_1").mkdir(parents=True)
+    for k in (1, 2):
+        write_flo(sintel / "flow" / "alley_1" / f"frame_{k:04d}.flo", zeros)
+    kitti = tmp_path / "kitti" / "training"
+    _frames(kitti / "image_2", ["000000_10.png", "000000_11.png"])
+    r = np.random.default_rng(0).random((40, 48))
+    for sub, fraction in (("flow_occ", 0.9), ("flow_noc", 0.6)):  # noc: the visible subset of occ
+        (kitti / sub).mkdir(parents=True)
+        write_kitti_flow(kitti / sub / "000000_10.png", zeros, r < fraction)
+    expected = {"chairs": 1, "middlebury": 1, "sintel": 2, "kitti": 1}
+    for layout, n in expected.items():
+        ds = FlowFolderDataset(str(tmp_path / layout), split="all")
+        assert ds.layout == layout and len(ds) == n
+        (a, _), flow, valid, occ, has_occ = ds[0]
+        assert a.shape == (3, 40, 48) and flow.shape == (2, 40, 48)
+        if layout == "middlebury":
+            assert not valid[0].any() and valid[1:].all()
+        if layout == "kitti":
+            assert has_occ and occ.any() and not (occ & ~valid).any()
+    (chairs / "00001_img2.ppm").unlink()
+    with pytest.raises(DataError, match=r"00001_flow\.flo.*partner"):
+        FlowFolderDataset(str(chairs), split="all")
+    with pytest.raises(DataError, match="FlyingChairs, Middlebury, Sintel or KITTI"):
+        FlowFolderDataset(str(tmp_path / "kitti" / "training" / "image_2"), split="all")
+
+
+def test_colour_wheel_direction_and_unknown_pixels():
+    flow = np.zeros((1, 4, 2), np.float32)
+    flow[0, 0] = (1, 0)  # right: red-ish in the Middlebury wheel
+    flow[0, 1] = (0, 1)  # down
+    flow[0, 3] = (1e9, 0)  # unknown: black
+    c = flow_to_color(flow).astype(int)
+    assert c[0, 0, 0] > 200 and c[0, 0, 2] < 100 and (c[0, 2] == 255).all() and (c[0, 3] == 0).all()
+
+
+# ----------------------------------------------------------------------------------------- model parts
+def test_correlation_equals_a_naive_loop_and_its_gradient():
+    g = torch.Generator().manual_seed(0)
+    f1, f2 = torch.randn(2, 5, 6, 7, generator=g), torch.randn(2, 5, 6, 7, generator=g)
+    d = 2
+    naive = torch.zeros(2, 25, 6, 7)
+    for n in range(2):
+        for y in range(6):
+            for x in range(7):
+                for k, (dy, dx) in enumerate((a, b) for a in range(-d, d + 1) for b in range(-d, d + 1)):
+                    if 0 <= y + dy < 6 and 0 <= x + dx < 7:
+                        naive[n, k, y, x] = (f1[n, :, y, x] * f2[n, :, y + dy, x + dx]).mean()
+    assert torch.allclose(correlation(f1, f2, d), naive, atol=1e-6)
+    a, b = f1.clone().requires_grad_(), f2.clone().requires_grad_()
+    weights = torch.randn(2, 25, 6, 7, generator=g)
+    (correlation(a, b, d) * weights).sum().backward()  # the hand-written backward
+    a2, b2 = f1.clone().requires_grad_(), f2.clone().requires_grad_()
+    (_correlation(a2, torch.nn.functional.pad(b2, (d,) * 4), d) * weights).sum().backward()  # autograd's
+    assert torch.allclose(a.grad, a2.grad, atol=1e-5) and torch.allclose(b.grad, b2.grad, atol=1e-5)
+
+
+def test_warp_by_a_whole_pixel_shift_and_zero_outside():
+    x = torch.arange(20.0).view(1, 1, 4, 5)
+    flow = torch.zeros(1, 2, 4, 5)
+    flow[:, 0] = 1.0  # sample one pixel to the right
+    out = warp(x, flow)
+    assert torch.equal(out[..., :4], x[..., 1:]) and (out[..., 4] == 0).all()
+
+
+@pytest.mark.parametrize("model", [PWCLite(), FlowNetS(width=0.125)])
+def test_models_predict_finest_first_and_the_loss_is_zero_when_exact(model):
+    a, b = torch.rand(2, 3, 64, 64), torch.rand(2, 3, 64, 64)
+    preds = model(a, b)
+    assert preds[0].shape == (2, 2, 16, 16) and all(p.shape[-1] < preds[0].shape[-1] for p in preds[1:])
+    flow = torch.ones(2, 2, 64, 64) * 3.0
+    exact = [torch.full_like(p, 3.0 / 20) for p in preds]
+    valid = torch.ones(2, 64, 64, dtype=torch.bool)
+    weights = [0.005, 0.01, 0.02, 0.08, 0.32]
+    assert multiscale_loss(exact, flow, valid, weights, robust=False) < 1e-4
+    assert multiscale_loss(preds, flow, valid, weights, robust=False) > 0.1
+
+
+# ---------------------------------------------------------------------------------------------- metric
+def test_metric_values_on_hand_made_fields():
+    gt = torch.zeros(2, 2, 2, 2)
+    gt[0, 0] = 10.0  # image 0: u = 10 everywhere
+    pred = gt.clone()
+    pred[0, 0, 0, 0] = 14.0  # one pixel off by 4 px (> 3 and > 5% of 10): an outlier
+    pred[1, 1, 1, 1] = 0.5  # image 1: one pixel off by 0.5 px
+    valid = torch.ones(2, 2, 2, dtype=torch.bool)
+    valid[1, 0, 0] = False  # not scored
+    occ = torch.zeros(2, 2, 2, dtype=torch.bool)
+    occ[0, 0, 0] = True
+    m = FlowMetrics()
+    m.update(pred, gt, valid, occ, torch.tensor([True, False]))
+    out = {k: float(v) for k, v in m.compute().items()}
+    assert out["epe"] == pytest.approx((4 / 4 + 0.5 / 3) / 2)
+    assert out["px1"] == pytest.approx((3 / 4 + 1) / 2) and out["px5"] == pytest.approx(1.0)
+    assert out["fl_all"] == pytest.approx((1 / 4 + 0) / 2)
+    assert out["epe_occ"] == pytest.approx(4.0) and out["epe_noc"] == pytest.approx(0.0)  # image 0 only
+
+
+# ------------------------------------------------------------------------------------------ entry points
+DATA = ("task=flow", "data.image_size=[64,64]", "data.train.size=16", "data.val.size=4", "data.test.size=4")
+TINY = (*DATA, *SMOKE, "data.batch_size=4")
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    root = tmp_path_factory.mktemp("flow")
+    run_dir = root / "run"
+    run_entry("train.py", *TINY, f"hydra.run.dir={run_dir}", root=root)
+    return root, run_dir
+
+
+def _eval(root, name, *overrides, base=TINY):
+    out = root / f"{name}.json"
+    run_entry(
+        "eval.py", *base, f"metrics_file={out}", f"hydra.run.dir={root}/e_{name}", *overrides, root=root
+    )
+    return json.loads(out.read_text())
+
+
+@pytest.mark.slow
+def test_train_writes_the_run_and_a_two_input_graph(trained):
+    _, run_dir = trained
+    for name in ("checkpoints/best.ckpt", "model.onnx", "test_predictions.png"):
+        assert (run_dir / name).is_file(), name
+    m = metrics(run_dir)
+    assert {"epe", "px1", "px3", "px5", "fl_all", "epe_occ", "epe_noc", "pairs_per_second"} <= set(m)
+    graph = onnx.load(str(run_dir / "model.onnx"))
+    assert [i.name for i in graph.graph.input] == ["image1", "image2"]
+    assert [o.name for o in graph.graph.output] == ["flow"]
+
+
+@pytest.mark.slow
+def test_eval_ckpt_onnx_and_classical_methods_on_the_same_pairs(trained):
+    root, run_dir = trained
+    ckpt = _eval(root, "ckpt", f"ckpt_path={run_dir}/checkpoints/best.ckpt")
+    onnx_m = _eval(root, "onnx", f"ckpt_path={run_dir}/model.onnx")
+    for key in ("epe", "px1", "fl_all", "epe_occ"):
+        assert onnx_m[key] == pytest.approx(ckpt[key], abs=1e-4)  # both float32, the same metric code
+        assert ckpt[key] == pytest.approx(metrics(run_dir)[key], rel=0.05)  # training tested in bf16
+    dis = _eval(root, "dis", "method=dis_fast")
+    assert dis["epe"] != ckpt["epe"] and dis["pairs_per_second"] > 0
+    proc = run_entry("eval.py", *TINY, "method=nope", f"hydra.run.dir={root}/e_nope", root=root, check=False)
+    assert proc.returncode == 2 and "dis_medium" in proc.stderr
+
+
+@pytest.mark.slow
+def test_make_dataset_eval_on_the_folder_and_predict(trained, tmp_path):
+    root, run_dir = trained
+    folder = tmp_path / "chairs"
+    run_entry("make_dataset.py", *DATA, f"out={folder}", "n=3", "split=test", root=root)
+    assert len(list(folder.glob("*_flow.flo"))) == 3
+    on_folder = ("task=flow", "data=folder", f"data.root={folder}")
+    folder_m = _eval(root, "folder", f"ckpt_path={run_dir}/model.onnx", base=on_folder)
+    assert folder_m["epe"] > 0 and folder_m["epe_occ"] == folder_m["epe_occ"]  # masks were read
+
+    # A pair given as two files, at a size that is not the model's multiple.
+    a, b = folder / "00000_img1.png", folder / "00000_img2.png"
+    for p in (a, b):
+        Image.open(p).resize((70, 50)).save(tmp_path / p.name)
+    out = tmp_path / "pair"
+    pair = f"input=[{tmp_path / a.name},{tmp_path / b.name}]"
+    proc = run_entry("predict.py", f"ckpt_path={run_dir}/model.onnx", pair, f"hydra.run.dir={out}", root=root)
+    assert "pairs/s" in proc.stdout
+    flo = read_flo(out / "predictions" / "flow000001.flo")
+    assert flo.shape == (50, 70, 2) and (out / "predictions" / "flow000001.png").is_file()
+    model = load_model(run_dir / "model.onnx")
+    expected = estimate(model, Image.open(tmp_path / a.name), Image.open(tmp_path / b.name))["flow"]
+    assert np.allclose(flo, expected, atol=1e-5)
+
+    # A folder of frames: a flow per consecutive pair.
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for k, p in enumerate(sorted(folder.glob("*_img*.png"))[:4]):
+        Image.open(p).save(frames / f"f{k}.png")
+    out2 = tmp_path / "seq"
+    run_entry(
+        "predict.py", f"ckpt_path={run_dir}/model.onnx", f"input={frames}", f"hydra.run.dir={out2}", root=root
+    )
+    report = json.loads((out2 / "predictions.json").read_text())
+    assert report["task"] == "flow" and len(report["predictions"]) == 3 and report["pairs_per_second"] > 0
+
+
+@pytest.mark.slow
+def test_flownet_s_trains_through_the_entry_point(tmp_path):
+    run_entry(
+        "train.py",
+        *TINY,
+        "model=flownet_s",
+        "model.width=0.125",
+        f"hydra.run.dir={tmp_path}/r",
+        root=tmp_path,
+    )
+    assert (tmp_path / "r" / "model.onnx").is_file()
