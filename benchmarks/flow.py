@@ -1,6 +1,7 @@
 """Optical flow benchmarks, each measured in this one run (compare ratios; shared machines vary).
 
     .venv/bin/python -m benchmarks.flow      # ~50 minutes on 2 CPU cores
+    .venv/bin/python -m benchmarks.flow quick  # a minute: every step on a few pairs, nothing written
 
 1. The default `python train.py task=flow` (PWC-Net-lite): wall time, EPE metrics on the procedural test
    split, val EPE over time; training FLOPs per pair and the share of this machine's bf16 matmul peak.
@@ -47,11 +48,11 @@ STEPS = 30
 SIZE = (96, 128)
 
 
-def eval_method(tmp: Path, method: str) -> dict:
+def eval_method(tmp: Path, method: str, *overrides: str) -> dict:
     out = tmp / f"eval_{method}.json"
     subprocess.run(
         [sys.executable, str(REPO / "eval.py"), "task=flow", f"method={method}", f"metrics_file={out}",
-         f"hydra.run.dir={tmp}/eval_{method}"],
+         f"hydra.run.dir={tmp}/eval_{method}", *overrides],
         check=True,
         cwd=REPO,
     )  # fmt: skip
@@ -112,9 +113,11 @@ def real_pair_rows(models: dict[str, Path]) -> list[tuple[str, str, str]]:
     return rows
 
 
-def main() -> None:
+def main(quick: bool = False) -> None:
+    """`quick`: every step on a few pairs, to check the script; its numbers mean nothing, none written."""
     tmp = Path(tempfile.mkdtemp(prefix="cvnets-bench-flow-"))
-    pwc = timed_run("task=flow", "pwc_lite", tmp)
+    few = ("debug=smoke", "data.test.size=8") if quick else ()
+    pwc = timed_run("task=flow", "pwc_lite", tmp, *few)
 
     # Speeds: the generator alone, each model's training step through the framework, a plain loop.
     task = FlowTask.from_checkpoint(pwc["dir"] / "checkpoints" / "best.ckpt")
@@ -142,9 +145,9 @@ def main() -> None:
     fns_task = _flownet_task(tmp)
     fns_speed = framework_throughput(fns_task, train, batch, STEPS, 0, tmp)
     pairs = round(40000 * fns_speed / fw)
-    fns = timed_run("task=flow", "flownet_s", tmp, *fns_cfg, f"data.train.size={pairs}")
+    fns = timed_run("task=flow", "flownet_s", tmp, *fns_cfg, f"data.train.size={pairs}", *few)
 
-    classical = {name: eval_method(tmp, name) for name in METHODS}
+    classical = {name: eval_method(tmp, name, *few) for name in METHODS}
 
     task = task.eval().to(memory_format=torch.contiguous_format)
     one = (a[:1], b[:1])
@@ -193,7 +196,8 @@ Command: `.venv/bin/python -m benchmarks.flow` — {time.strftime("%Y-%m-%d")}, 
 {table(rows)}
 """
     print(md)
-    write_section("flow", md)
+    if not quick:
+        write_section("flow", md)
 
 
 def _flownet_task(tmp: Path) -> FlowTask:
@@ -232,4 +236,4 @@ def plain_loop(task: FlowTask, dataset, batch: int, steps: int) -> float:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(quick=sys.argv[1:2] == ["quick"]))
