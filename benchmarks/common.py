@@ -121,9 +121,16 @@ def loader(dataset, batch: int, workers: int) -> DataLoader:
 
 
 def framework_throughput(
-    task: L.LightningModule, dataset, batch: int, steps: int, workers: int, tmp: Path
+    task: L.LightningModule,
+    dataset,
+    batch: int,
+    steps: int,
+    workers: int,
+    tmp: Path,
+    precision: str = "32-true",
 ) -> float:
-    """Images/s of `steps` training steps through the Trainer with the framework's own callbacks."""
+    """Images/s of `steps` training steps through the Trainer with the framework's own callbacks, at
+    `precision` (pass the task config's, e.g. bf16-mixed, to time what the default run does)."""
     import torch
 
     torch.manual_seed(0)
@@ -139,6 +146,7 @@ def framework_throughput(
         enable_progress_bar=False,
         enable_model_summary=False,
         callbacks=[SeedEveryStep(0), ResumeDataPosition()],
+        precision=precision,
     )
     t = time.perf_counter()
     trainer.fit(task, train_dataloaders=loader(dataset, batch, workers))

@@ -104,8 +104,8 @@ def real_pair_rows(models: dict[str, Path]) -> list[tuple[str, str, str]]:
         h, w = a.shape[:2]
         rows.append(
             (
-                f"real stereo pair (skimage motorcycle, {w}x{h}, |u| up to {np.abs(gt).max():.0f} px): "
-                "EPE (Fl-all)",
+                f"real stereo pair (skimage motorcycle, {w}x{h}, horizontal motion up to "
+                f"{np.abs(gt).max():.0f} px): EPE (Fl-all)",
                 ", ".join(cells),
                 "beat Farneback, approach DIS",
             )
@@ -127,7 +127,7 @@ def main(quick: bool = False) -> None:
         train[i]
     generator = 100 / (time.perf_counter() - start)
     batch = 8
-    fw = framework_throughput(task, train, batch, STEPS, 0, tmp)
+    fw = framework_throughput(task, train, batch, STEPS, 0, tmp, precision="bf16-mixed")  # as trained
     plain = plain_loop(task, train, batch, STEPS)
     a, b = (torch.stack([train[i][0][k] for i in range(batch)]) for k in (0, 1))
     flow = torch.stack([train[i][1] for i in range(batch)])
@@ -143,7 +143,7 @@ def main(quick: bool = False) -> None:
 
     fns_cfg = ("model=flownet_s",)
     fns_task = _flownet_task(tmp)
-    fns_speed = framework_throughput(fns_task, train, batch, STEPS, 0, tmp)
+    fns_speed = framework_throughput(fns_task, train, batch, STEPS, 0, tmp, precision="bf16-mixed")
     pairs = round(40000 * fns_speed / fw)
     fns = timed_run("task=flow", "flownet_s", tmp, *fns_cfg, f"data.train.size={pairs}", *few)
 
