@@ -8,7 +8,7 @@
 2. `model=flownet_s` with the same wall-time budget (its training pairs scaled by its measured speed).
 3. OpenCV DIS (fast, medium) and Farneback scored by `eval.py task=flow method=...` on the same pairs.
 4. A real pair with ground truth that needs no download: scikit-image's Middlebury stereo pair
-   (motorcycle; horizontal flow = -disparity from the left to the right view), at full and half size,
+   (motorcycle; horizontal flow = -disparity from the left to the right view), at full, 1/2 and 1/4 size,
    for every method (bench extra: scikit-image).
 5. ONNX Runtime against PyTorch eager at batch 1; the generator's pairs/s against what training takes;
    the framework's training loop against a plain PyTorch loop.
@@ -78,8 +78,9 @@ def stereo_pair(scale: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
     return left, right, flow, valid
 
 
-def real_pair_rows(models: dict[str, Path]) -> list[tuple[str, str, str]]:
-    """EPE / Fl-all of every method on the stereo pair, full and half size."""
+def real_pair_rows(models: dict[str, Path], scales=(1.0, 0.5, 0.25)) -> list[tuple[str, str, str]]:
+    """EPE / Fl-all of every method on the stereo pair at each scale (1/4: motions up to 15 px, the
+    training range)."""
     try:
         import skimage  # noqa: F401
     except ImportError:
@@ -87,7 +88,7 @@ def real_pair_rows(models: dict[str, Path]) -> list[tuple[str, str, str]]:
             ("real pair (scikit-image stereo)", "not run: scikit-image missing (pip install -e .[bench])", "")
         ]
     rows = []
-    for scale in (1.0, 0.5):
+    for scale in scales:
         a, b, gt, valid = stereo_pair(scale)
         results = {}
         for name, path in models.items():
