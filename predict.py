@@ -25,6 +25,7 @@ from PIL import Image
 from cvnets.errors import ConfigError, CvnetsError, DataError
 from cvnets.runtime import expand_inputs, load_model, read_image
 from cvnets.runtime.detection import read_annotations
+from cvnets.runtime.images import rgb_frame
 from cvnets.runtime.video import VIDEO_SUFFIXES, FrameWriter, frame_rate, read_frames
 
 # configs/paths reads PROJECT_ROOT when Hydra composes the config, i.e. when main() runs.
@@ -113,7 +114,7 @@ def predict(cfg: DictConfig) -> int:
 
 def _listed_frames(files: list[Path]) -> Iterator[tuple[str, np.ndarray]]:
     for path in files:
-        yield path.stem, np.asarray(read_image(path).convert("RGB"))
+        yield path.stem, rgb_frame(read_image(path))
 
 
 def predict_sequence(model: Any, source: Path | list[Path], cfg: DictConfig) -> int:

@@ -18,14 +18,15 @@ BY_OCCLUSION = ("epe_occ", "epe_noc")
 def per_image(pred: Tensor, target: Tensor, valid: Tensor) -> dict[str, Tensor]:
     """(N,) values of PER_IMAGE for flows (N, 2, H, W) over `valid` (N, H, W); NaN for an image without
     valid pixels."""
-    epe = torch.linalg.vector_norm(pred.double() - target.double(), dim=1)
-    magnitude = torch.linalg.vector_norm(target.double(), dim=1)
-    v = valid.double()
-    count = v.sum((1, 2))
+    return _per_image(_epe(pred, target), torch.linalg.vector_norm(target.double(), dim=1), valid)
 
-    def mean(x: Tensor) -> Tensor:
-        return (x.double() * v).sum((1, 2)) / count
 
+def _epe(pred: Tensor, target: Tensor) -> Tensor:
+    return torch.linalg.vector_norm(pred.double() - target.double(), dim=1)
+
+
+def _per_image(epe: Tensor, magnitude: Tensor, valid: Tensor) -> dict[str, Tensor]:
+    mean = _masked_mean(valid)
     return {
         "epe": mean(epe),
         "px1": mean(epe < 1),
@@ -33,6 +34,13 @@ def per_image(pred: Tensor, target: Tensor, valid: Tensor) -> dict[str, Tensor]:
         "px5": mean(epe < 5),
         "fl_all": mean((epe > 3) & (epe > 0.05 * magnitude)),
     }
+
+
+def _masked_mean(mask: Tensor):
+    """x (N, H, W) -> (N,) mean of x over each image's `mask` pixels."""
+    m = mask.double()
+    count = m.sum((1, 2))
+    return lambda x: (x.double() * m).sum((1, 2)) / count
 
 
 class FlowMetrics(Metric):
@@ -64,7 +72,8 @@ class FlowMetrics(Metric):
             )
         valid = valid.bool()
         scored = valid.flatten(1).any(1)  # images without ground truth are not averaged in
-        values = per_image(pred, target, valid)
+        epe = _epe(pred, target)  # one EPE map serves every value, occluded and not
+        values = _per_image(epe, torch.linalg.vector_norm(target.double(), dim=1), valid)
         for name in PER_IMAGE:
             getattr(self, f"{name}_sum").add_(values[name][scored].sum())
         self.images_count.add_(scored.sum())
@@ -74,8 +83,7 @@ class FlowMetrics(Metric):
         for name, mask in (("epe_occ", valid & occluded.bool()), ("epe_noc", valid & ~occluded.bool())):
             keep = known & mask.flatten(1).any(1)
             if keep.any():
-                epe = per_image(pred[keep], target[keep], mask[keep])["epe"]
-                getattr(self, f"{name}_sum").add_(epe.sum())
+                getattr(self, f"{name}_sum").add_(_masked_mean(mask[keep])(epe[keep]).sum())
                 getattr(self, f"{name}_count").add_(keep.sum())
 
     def compute(self) -> dict[str, Tensor]:

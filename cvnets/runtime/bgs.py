@@ -17,7 +17,7 @@ from PIL import Image
 
 from cvnets.errors import CvnetsError
 from cvnets.runtime.background import BackgroundModel
-from cvnets.runtime.images import ImageLike, pad_to_multiple, to_pil, to_rgb
+from cvnets.runtime.images import ImageLike, pad_to_multiple, rgb_frame
 from cvnets.runtime.metadata import PREFIX, ModelInfo
 
 INPUTS = ("frame", "empty_background", "recent_background")
@@ -30,13 +30,6 @@ def check(info: ModelInfo) -> None:
         raise CvnetsError(f"{info.path}: a bgs model needs metadata '{PREFIX}size_multiple'")
     if info.channels != 3:
         raise CvnetsError(f"{info.path}: a bgs model takes RGB frames ('{PREFIX}input_channels' 3)")
-
-
-def as_frame(image: ImageLike) -> np.ndarray:
-    """Any ImageLike as a uint8 (H, W, 3) RGB array (grey and thermal frames replicated)."""
-    if isinstance(image, np.ndarray) and image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3:
-        return image
-    return np.asarray(to_rgb(to_pil(image)))
 
 
 class BackgroundSubtractor:
@@ -52,7 +45,7 @@ class BackgroundSubtractor:
 
     def apply(self, image: ImageLike) -> dict[str, Any]:
         """The frame's foreground: `mask` uint8 (H, W) 0/255, `probability` float32 (H, W) and counts."""
-        frame = as_frame(image)
+        frame = rgb_frame(image)
         h, w = frame.shape[:2]
         empty, recent = self.background.step(frame)
         scale = np.float32(1.0 / 255.0)
@@ -86,7 +79,7 @@ def render(
 ) -> dict[str, Image.Image]:
     """`mask`: the 0/255 mask (CDnet's result format); `overlay`: the frame with the foreground in red."""
     mask = result["mask"]
-    rgb = as_frame(image).astype(np.float32)
+    rgb = rgb_frame(image).astype(np.float32)
     alpha = (mask > 0)[..., None] * np.float32(0.55)
     overlay = np.rint(rgb + alpha * (OVERLAY - rgb)).astype(np.uint8)
     return {"mask": Image.fromarray(mask), "overlay": Image.fromarray(overlay)}

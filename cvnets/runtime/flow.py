@@ -20,7 +20,7 @@ import numpy as np
 from PIL import Image
 
 from cvnets.errors import CvnetsError, DataError
-from cvnets.runtime.images import ImageLike, pad_to_multiple, to_pil, to_rgb
+from cvnets.runtime.images import ImageLike, pad_to_multiple, rgb_frame
 from cvnets.runtime.metadata import PREFIX, ModelInfo
 
 INPUTS = ("image1", "image2")
@@ -120,11 +120,7 @@ def check(info: ModelInfo) -> None:
 
 def as_array(image: ImageLike) -> np.ndarray:
     """Any ImageLike as float32 (3, H, W) in [0, 1]."""
-    if isinstance(image, np.ndarray) and image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3:
-        rgb = image
-    else:
-        rgb = np.asarray(to_rgb(to_pil(image)))
-    return rgb.transpose(2, 0, 1).astype(np.float32) * np.float32(1 / 255)
+    return rgb_frame(image).transpose(2, 0, 1).astype(np.float32) * np.float32(1 / 255)
 
 
 def estimate(model: Any, image1: ImageLike, image2: ImageLike) -> dict[str, Any]:
@@ -179,7 +175,7 @@ def render(
     """`flow`: the colour-coded flow (Middlebury wheel, saturated at this pair's largest motion);
     `overlay`: the second frame blended with it, for the output video."""
     colour = flow_to_color(result["flow"])
-    frame = (as_array(image).transpose(1, 2, 0) * 255).astype(np.float32)
+    frame = rgb_frame(image).astype(np.float32)
     overlay = np.rint(0.4 * frame + 0.6 * colour).astype(np.uint8)
     return {"flow": Image.fromarray(colour), "overlay": Image.fromarray(overlay)}
 

@@ -77,6 +77,14 @@ def to_rgb(image: Image.Image) -> Image.Image:
     return _to_8bit(image).convert("RGB")
 
 
+def rgb_frame(image: ImageLike) -> np.ndarray:
+    """Any ImageLike as a uint8 (H, W, 3) RGB array (grey frames replicated, 16-bit ones scaled); a
+    uint8 RGB array is returned as is, so video frames pass through without a copy."""
+    if isinstance(image, np.ndarray) and image.dtype == np.uint8 and image.ndim == 3 and image.shape[2] == 3:
+        return image
+    return np.asarray(to_rgb(to_pil(image)))
+
+
 def pad_to_multiple(array: np.ndarray, multiple: int) -> np.ndarray:
     """Pad a (C, H, W) array at the bottom and right so H and W become multiples of `multiple`.
 
