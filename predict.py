@@ -10,7 +10,6 @@ traceback, on a usage error.
 """
 
 import json
-import os
 import sys
 import time
 from collections.abc import Iterator
@@ -22,14 +21,14 @@ import numpy as np
 from omegaconf import DictConfig, MissingMandatoryValue
 from PIL import Image
 
+from cvnets.cli import set_project_root
 from cvnets.errors import ConfigError, CvnetsError, DataError
 from cvnets.runtime import expand_inputs, load_model, read_image
 from cvnets.runtime.detection import read_annotations
 from cvnets.runtime.images import rgb_frame
 from cvnets.runtime.video import VIDEO_SUFFIXES, FrameWriter, frame_rate, read_frames
 
-# configs/paths reads PROJECT_ROOT when Hydra composes the config, i.e. when main() runs.
-os.environ.setdefault("PROJECT_ROOT", str(Path(__file__).resolve().parent))
+set_project_root(__file__)  # configs/paths and hydra read it, when Hydra composes the config
 
 
 @hydra.main(version_base="1.3", config_path="configs", config_name="predict")

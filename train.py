@@ -21,7 +21,9 @@ def main(cfg: DictConfig) -> float | None:
             print(f"  {key}: {result[key]}")
     if metrics:
         print("  test metrics: " + ", ".join(f"{k}={v:.4f}" for k, v in sorted(metrics.items())))
-    return metrics.get(cfg.headline)  # what a sweeper optimizes
+    if result.get("objective") is not None:
+        print(f"  best val/{cfg.headline}: {result['objective']:.4f}")
+    return result.get("objective")  # what a sweeper optimizes: the best validation headline, never test
 
 
 if __name__ == "__main__":

@@ -1,12 +1,14 @@
-"""Lightning pieces the framework adds: atomic checkpoint writes and exact mid-epoch resume."""
+"""Lightning pieces the framework adds: atomic checkpoint writes, exact mid-epoch resume, and signals
+(SIGTERM, SLURM's requeue signal) handled by every rank at the same step."""
 
 import os
+import signal
 from pathlib import Path
 from typing import Any
 
 import lightning as L
 import torch
-from lightning.pytorch.callbacks import ModelCheckpoint
+from lightning.pytorch.callbacks import ModelCheckpoint, OnExceptionCheckpoint
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 
 
@@ -25,6 +27,20 @@ class AtomicCheckpointIO(TorchCheckpointIO):
             os.replace(tmp, path)
         finally:
             tmp.unlink(missing_ok=True)
+
+
+class InterruptedCheckpoint(OnExceptionCheckpoint):
+    """Saves `interrupted.ckpt` when training stops on a signal or a crash, but not on a cvnets error (a
+    refused setting or a NaN loss): those leave nothing worth resuming, and a checkpoint saved before the
+    training state was restored would resume from the wrong place."""
+
+    def on_exception(
+        self, trainer: L.Trainer, pl_module: L.LightningModule, exception: BaseException
+    ) -> None:
+        from cvnets.cli import user_error
+
+        if user_error(exception) is None:
+            super().on_exception(trainer, pl_module, exception)
 
 
 class RunCheckpoint(ModelCheckpoint):
@@ -54,7 +70,7 @@ class ResumeDataPosition(L.Callback):
 
 
 class SeedEveryStep(L.Callback):
-    """Reseed torch before each training step from (seed, global step).
+    """Reseed torch before each training step from (seed, global step, rank).
 
     Dropout and augmentation then draw the same numbers at a given step however the run got there
     (fresh, resumed at an epoch boundary or mid-epoch), and whatever validation or data loading consumed.
@@ -66,4 +82,52 @@ class SeedEveryStep(L.Callback):
     def on_train_batch_start(
         self, trainer: L.Trainer, pl_module: L.LightningModule, batch: Any, idx: int
     ) -> None:
-        torch.manual_seed(self.seed * 1_000_003 + trainer.global_step)
+        # Each rank draws its own numbers (rank 0 those of a single-process run).
+        torch.manual_seed(self.seed * 1_000_003 + trainer.global_step + 7_919 * trainer.global_rank)
+
+
+class SignalsBetweenSteps(L.Callback):
+    """Handles SIGTERM and SIGUSR1 after a training step, on every rank at the same step.
+
+    Lightning's handlers run where the signal interrupts a rank and issue collectives there (a broadcast
+    on SIGTERM, the checkpoint's barrier on SLURM's SIGUSR1): with several ranks they meet another rank's
+    gradient all-reduce and crash or hang. This callback replaces them, once training starts, by handlers
+    that only record the signal; after each training batch the ranks combine what they received (one
+    small all-reduce) and all call Lightning's handlers for it together, so stopping (interrupted.ckpt)
+    and SLURM's save-and-requeue (hpc_ckpt_N.ckpt) happen in step on every rank. A signal is acted on at
+    the end of the current training batch (or after a validation that is running).
+    """
+
+    SIGNALS = tuple(s for s in (getattr(signal, "SIGTERM", None), getattr(signal, "SIGUSR1", None)) if s)
+
+    def __init__(self) -> None:
+        self._handlers: dict[int, Any] = {}
+        self._pending: set[int] = set()
+
+    def on_train_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        self._pending.clear()
+        for sig in self.SIGNALS:
+            current = signal.getsignal(sig)
+            if callable(current):  # Lightning's handler (or a user's); defaults are left alone
+                self._handlers[sig] = current
+                signal.signal(sig, self._record)
+
+    def _record(self, signum: int, frame: Any) -> None:
+        self._pending.add(signum)
+
+    def on_train_batch_end(self, trainer: L.Trainer, *args: Any) -> None:
+        if not self._handlers:
+            return
+        flags = torch.tensor([int(s in self._pending) for s in self.SIGNALS])
+        if trainer.world_size > 1 and torch.distributed.is_initialized():
+            flags = flags.to(trainer.strategy.root_device)
+            torch.distributed.all_reduce(flags, op=torch.distributed.ReduceOp.MAX)
+        for sig, flag in zip(self.SIGNALS, flags.tolist(), strict=True):
+            if flag and sig in self._handlers:
+                self._pending.discard(sig)
+                self._handlers[sig](sig, None)
+
+    def on_train_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        for sig, handler in self._handlers.items():  # restore Lightning's until it restores its own
+            signal.signal(sig, handler)
+        self._handlers.clear()

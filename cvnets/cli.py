@@ -39,5 +39,18 @@ def entry_point(fn: Callable[[Any], Any]) -> Callable[[Any], Any]:
 
 
 def set_project_root(script: str) -> None:
-    """Let configs place outputs relative to the repository, not to whatever directory we run from."""
+    """Let configs place outputs relative to the repository, not to whatever directory we run from;
+    register the resolvers the configs use to name run dirs alike in every process of a launch."""
     os.environ.setdefault("PROJECT_ROOT", str(Path(script).resolve().parent))
+    from omegaconf import OmegaConf
+
+    from cvnets import distributed
+
+    try:
+        distributed.check_launch(sys.argv[1:])
+    except CvnetsError as e:
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(2)
+    for name in ("run_name", "log_suffix", "hydra_subdir", "gpus_per_node"):
+        if not OmegaConf.has_resolver(f"cvnets.{name}"):
+            OmegaConf.register_new_resolver(f"cvnets.{name}", getattr(distributed, name), use_cache=True)

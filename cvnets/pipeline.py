@@ -15,14 +15,17 @@ from typing import Any
 import lightning as L
 import torch
 from hydra.utils import get_class, instantiate
+from lightning.pytorch.utilities.compile import from_compiled, to_uncompiled
 from omegaconf import DictConfig, OmegaConf, open_dict
 from torch.utils.data import default_collate
 
 from cvnets.callbacks import AtomicCheckpointIO
 from cvnets.data import DataModule
+from cvnets.distributed import in_slurm_job, is_rank_zero
 from cvnets.errors import ConfigError
 from cvnets.export import export_onnx
-from cvnets.tasks.base import VisionTask
+from cvnets.sweep import OBJECTIVE_FILE
+from cvnets.tasks.base import VisionTask, init_weights
 
 log = logging.getLogger("cvnets")
 
@@ -67,6 +70,7 @@ def build_task(cfg: DictConfig, **shape: Any) -> VisionTask:
     """
     kwargs = _plain(cfg.module)
     kwargs.pop("_target_")
+    kwargs.pop("compile", None)  # how to run the task, not part of it (see train)
     return task_class(cfg)(model=_plain(cfg.model), **shape, **kwargs)
 
 
@@ -83,10 +87,22 @@ def data_shape(datamodule: DataModule) -> dict[str, Any]:
     }
 
 
+def trainer_precision(precision: Any, accelerator: Any) -> Any:
+    """The configured precision, except bf16 on a CUDA GPU without bf16 (before Ampere): 16-mixed."""
+    on_cuda = accelerator in ("gpu", "cuda", "auto") and torch.cuda.is_available()
+    if str(precision).startswith("bf16") and on_cuda and not torch.cuda.is_bf16_supported():
+        log.warning("this GPU has no bf16: training with precision=16-mixed instead of %s", precision)
+        return "16-mixed"
+    return precision
+
+
 def build_trainer(cfg: DictConfig, task: VisionTask) -> L.Trainer:
     callbacks = [instantiate(c) for c in (cfg.get("callbacks") or {}).values() if c]
     loggers = [instantiate(lg) for lg in (cfg.get("logger") or {}).values() if lg] or False
-    return instantiate(cfg.trainer, callbacks=callbacks, logger=loggers, plugins=[AtomicCheckpointIO()])
+    precision = trainer_precision(cfg.trainer.get("precision"), cfg.trainer.get("accelerator"))
+    return instantiate(
+        cfg.trainer, callbacks=callbacks, logger=loggers, plugins=[AtomicCheckpointIO()], precision=precision
+    )
 
 
 def resolve_ckpt_path(value: str | None, cfg: DictConfig) -> str | None:
@@ -143,32 +159,70 @@ def export_task(task: VisionTask, datamodule: DataModule, path: Path, batch: int
     return path
 
 
+def _resume_point(out: Path, ckpt_path: str | None) -> str | None:
+    """The checkpoint to resume from: the one asked for; in a requeued SLURM job (preempted, timed out, or
+    requeued by Lightning on SIGUSR1 or by submitit) the newest one its run dir holds; else none. A rerun
+    in a used dir must say what it wants (Lightning would silently resume from its files)."""
+    if ckpt_path is not None:
+        return ckpt_path
+    saved = [*out.glob("hpc_ckpt_*.ckpt"), *(out / "checkpoints").glob("*.ckpt")]
+    if not saved:
+        return None
+    requeued = int(os.environ.get("SLURM_RESTART_COUNT", "0")) > 0 or any(
+        p.name.startswith("hpc_") for p in saved
+    )
+    if in_slurm_job() and requeued:
+        newest = max(saved, key=lambda p: p.stat().st_mtime)
+        log.info("requeued SLURM job: resuming from %s", newest)
+        return str(newest)
+    if is_rank_zero():
+        stale = sorted(p.name for p in saved)
+        raise ConfigError(
+            f"run dir {out} already has checkpoints ({', '.join(stale)}): resume with "
+            f"ckpt_path={max(saved, key=lambda p: p.stat().st_mtime)} or train into a new hydra.run.dir"
+        )
+    return None
+
+
 def train(cfg: DictConfig) -> dict[str, Any]:
     """Fit, test the best checkpoint, export it; returns the test metrics and where things went."""
     out = Path(cfg.paths.output_dir)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    if is_rank_zero():
+        (out / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
     L.seed_everything(cfg.seed, workers=True)
     datamodule = build_datamodule(cfg)
     task = build_task(cfg, **data_shape(datamodule))
     ckpt_path = resolve_ckpt_path(cfg.get("ckpt_path"), cfg)
-    stale = sorted((out / "checkpoints").glob("*.ckpt"))
-    if stale and ckpt_path is None and os.environ.get("LOCAL_RANK", "0") == "0":
-        # Lightning would silently resume from them; a rerun in a used dir must say what it wants.
-        raise ConfigError(
-            f"run dir {out} already has checkpoints ({', '.join(p.name for p in stale)}): resume with "
-            f"ckpt_path={stale[-1]} or train into a new hydra.run.dir"
-        )
+    if cfg.get("init_from"):
+        if ckpt_path is not None:
+            raise ConfigError("give ckpt_path (resume a run) or init_from (start a new run from its weights)")
+        for note in init_weights(task, cfg.init_from):
+            log.warning(note)
+    ckpt_path = _resume_point(out, ckpt_path)
     trainer = build_trainer(cfg, task)
+    # torch.compile: Lightning's own wrapping of the steps; undone after fit, so test and export run eager.
+    fit_model = task
+    if cfg.module.get("compile"):
+        log.info("module.compile=true: training and evaluation steps run through torch.compile")
+        fit_model = from_compiled(torch.compile(task))
     try:
-        trainer.fit(task, datamodule=datamodule, ckpt_path=ckpt_path)
+        trainer.fit(fit_model, datamodule=datamodule, ckpt_path=ckpt_path)
     except SystemExit as e:  # Lightning exits after Ctrl-C or SIGTERM, once callbacks saved what they save
         saved = out / "checkpoints" / "interrupted.ckpt"
         if trainer.is_global_zero and saved.is_file():
             print(f"\ninterrupted; resume with: python train.py ... ckpt_path={saved}", file=sys.stderr)
         raise SystemExit(e.code or 1) from e  # SIGTERM exits 0 in Lightning: the run did not finish
+    finally:
+        if task._compiler_ctx is not None:
+            to_uncompiled(task)
     best = getattr(trainer.checkpoint_callback, "best_model_path", "") or None
+    score = getattr(trainer.checkpoint_callback, "best_model_score", None)
     result: dict[str, Any] = {"output_dir": str(out), "best_checkpoint": best}
+    result["objective"] = float(score) if score is not None else None  # what a sweeper optimizes
+    if trainer.is_global_zero:
+        objective = {"metric": f"val/{cfg.headline}", "mode": cfg.headline_mode, "value": result["objective"]}
+        _write_json(objective, out / OBJECTIVE_FILE)
     if cfg.get("test", True):
         # Testing with ckpt_path=best also leaves the best weights in `task` for export.
         metrics = _stage_metrics(trainer.test(task, datamodule=datamodule, ckpt_path=best or None))

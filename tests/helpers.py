@@ -2,7 +2,7 @@
 
 import json
 import os
-import signal
+import signal as signal_module
 import subprocess
 import sys
 from pathlib import Path
@@ -12,9 +12,12 @@ import lightning as L
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
-def run_entry(script: str, *overrides: str, root: Path, check: bool = True) -> subprocess.CompletedProcess:
-    """`python <script> overrides...` with PROJECT_ROOT=root, so `outputs/` lands in the temp dir."""
-    env = dict(os.environ, PROJECT_ROOT=str(root), PYTHONUNBUFFERED="1")
+def run_entry(
+    script: str, *overrides: str, root: Path, check: bool = True, env: dict[str, str] | None = None
+) -> subprocess.CompletedProcess:
+    """`python <script> overrides...` with PROJECT_ROOT=root, so `outputs/` lands in the temp dir; `env`
+    adds to the environment (e.g. a scheduler's variables)."""
+    env = dict(os.environ, PROJECT_ROOT=str(root), PYTHONUNBUFFERED="1", **(env or {}))
     proc = subprocess.run(
         [sys.executable, str(REPO_ROOT / script), *overrides],
         cwd=root,
@@ -38,11 +41,12 @@ SMOKE = ("debug=smoke",)
 
 
 class SigtermAtStep(L.Callback):
-    """Sends this process SIGTERM at a given step, as a cluster scheduler or `kill` would."""
+    """Sends this process a signal (SIGTERM) at a given step, as a cluster scheduler or `kill` would."""
 
-    def __init__(self, step: int) -> None:
+    def __init__(self, step: int, signal: str = "SIGTERM") -> None:
         self.step = step
+        self.signum = getattr(signal_module, signal)
 
     def on_train_batch_start(self, trainer, pl_module, batch, batch_idx) -> None:
         if trainer.global_step == self.step:
-            os.kill(os.getpid(), signal.SIGTERM)
+            os.kill(os.getpid(), self.signum)

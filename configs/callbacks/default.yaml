@@ -10,9 +10,11 @@ model_checkpoint:
   auto_insert_metric_name: false
   enable_version_counter: false
 interrupted_checkpoint:
-  _target_: lightning.pytorch.callbacks.OnExceptionCheckpoint
+  _target_: cvnets.callbacks.InterruptedCheckpoint
   dirpath: ${paths.output_dir}/checkpoints
   filename: interrupted
+signals_between_steps:  # SIGTERM / SLURM requeue handled by all ranks at one step (no DDP deadlock)
+  _target_: cvnets.callbacks.SignalsBetweenSteps
 resume_data_position:
   _target_: cvnets.callbacks.ResumeDataPosition
 seed_every_step:

@@ -16,6 +16,7 @@ trainer:
 
 module:
   _target_: cvnets.tasks.bgs.BackgroundSubtractionTask
+  compile: false  # true: torch.compile the training/eval steps (Lightning's from_compiled); export stays eager
   threshold: 0.5       # foreground where the probability is at least this
   jaccard_weight: 1.0  # relaxed Jaccard term beside the BCE (Tezcan et al.)
   difference_channels: true  # add max |frame - background| channels (the classical cue) to the 9 inputs

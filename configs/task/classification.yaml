@@ -14,6 +14,7 @@ folder:  # what data=folder reads for this task
 
 module:
   _target_: cvnets.tasks.classification.ClassificationTask
+  compile: false  # true: torch.compile the training/eval steps (Lightning's from_compiled); export stays eager
   label_smoothing: 0.1  # soft targets: real handwriting is read better (docs/BENCHMARKS.md, transfer)
   framing: ${oc.select:data.framing,resize}  # how predict.py turns an image into the input: digit (MNIST framing) or resize
   optimizer:

@@ -19,6 +19,7 @@ trainer:
 
 module:
   _target_: cvnets.tasks.detection.DetectionTask
+  compile: false  # true: torch.compile the training/eval steps (Lightning's from_compiled); export stays eager
   export_nms: true  # the graph ends in NMS: outputs detections + num_detections; false: raw boxes + scores
   nms:  # the exported graph's (and predict.py's) thresholds, as YOLOv8 predicts (conf 0.25, IoU 0.7)
     score_threshold: 0.25

@@ -21,6 +21,7 @@ trainer:
 
 module:
   _target_: cvnets.tasks.flow.FlowTask
+  compile: false  # true: torch.compile the training/eval steps (Lightning's from_compiled); export stays eager
   loss: epe                  # multi-scale EPE on flow / 20; robust: (|du| + |dv| + 0.01)^0.4 for fine-tuning
   loss_weights: [0.005, 0.01, 0.02, 0.08, 0.32]  # finest to coarsest prediction (the papers' weights)
   channels_last: true

@@ -18,6 +18,7 @@ trainer:
 
 module:
   _target_: cvnets.tasks.segmentation.SegmentationTask
+  compile: false  # true: torch.compile the training/eval steps (Lightning's from_compiled); export stays eager
   dice_weight: 0.0  # > 0 adds a soft Dice term (helps rare classes; costs ~30% more per step on CPU)
   channels_last: true  # NHWC: faster convolutions on CPU (and most GPUs)
   optimizer:

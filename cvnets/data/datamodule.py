@@ -9,6 +9,7 @@ from hydra.utils import instantiate
 from torch.utils.data import DataLoader, Dataset
 
 from cvnets.data.sampler import EpochShuffleSampler
+from cvnets.distributed import shard
 from cvnets.errors import ConfigError
 
 
@@ -36,6 +37,7 @@ class DataModule(L.LightningDataModule):
         class_names: Sequence[str] | None = None,
         mean: Sequence[float] = (0.5,),
         std: Sequence[float] = (0.5,),
+        pin_memory: bool = False,
         **_: Any,
     ) -> None:
         super().__init__()
@@ -51,6 +53,7 @@ class DataModule(L.LightningDataModule):
         self.batch_size = batch_size
         self.num_workers = num_workers
         self.seed = seed
+        self.pin_memory = pin_memory  # page-locked batches: faster host-to-GPU copies (trainer=gpu)
         self.mean, self.std = list(mean), list(std)
         self._class_names = list(class_names) if class_names is not None else None
         self._datasets: dict[str, Dataset] = {}
@@ -80,24 +83,31 @@ class DataModule(L.LightningDataModule):
     def image_size(self) -> tuple[int, int]:
         return tuple(self._any_dataset().image_size)
 
+    def _rank(self) -> tuple[int, int]:
+        trainer = getattr(self, "trainer", None)
+        return (trainer.global_rank, trainer.world_size) if trainer is not None else (0, 1)
+
     def _loader(self, split: str, shuffle: bool) -> DataLoader:
+        """This rank's loader: training shards of equal length (DDP needs equal step counts), evaluation
+        shards that are disjoint and cover the split once (see cvnets.distributed.shard)."""
         ds = self.dataset(split)
+        rank, world = self._rank()
+        common = {
+            "num_workers": self.num_workers,
+            "persistent_workers": self.num_workers > 0,
+            "pin_memory": self.pin_memory,
+            "collate_fn": getattr(ds, "collate_fn", None),
+        }
         if not shuffle and hasattr(ds, "batches"):  # e.g. videos of different sizes: never mixed in a batch
+            batches = ds.batches(self.batch_size)
             return DataLoader(
-                ds,
-                batch_sampler=ds.batches(self.batch_size),
-                num_workers=self.num_workers,
-                persistent_workers=self.num_workers > 0,
-                collate_fn=getattr(ds, "collate_fn", None),
+                ds, batch_sampler=[batches[i] for i in shard(len(batches), rank, world)], **common
             )
-        return DataLoader(
-            ds,
-            batch_size=self.batch_size,
-            sampler=EpochShuffleSampler(len(ds), self.seed) if shuffle else None,
-            num_workers=self.num_workers,
-            persistent_workers=self.num_workers > 0,
-            collate_fn=getattr(ds, "collate_fn", None),
-        )
+        if shuffle:
+            sampler = EpochShuffleSampler(len(ds), self.seed, rank=rank, world_size=world)
+        else:
+            sampler = shard(len(ds), rank, world)
+        return DataLoader(ds, batch_size=self.batch_size, sampler=sampler, **common)
 
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", shuffle=True)

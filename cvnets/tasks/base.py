@@ -14,6 +14,7 @@ import torch
 import torch.nn.functional as F
 from hydra.utils import get_class, instantiate
 from torch import nn
+from torchmetrics import MeanMetric
 
 from cvnets import __version__
 from cvnets.errors import ConfigError, CvnetsError
@@ -79,6 +80,7 @@ class VisionTask(L.LightningModule):
             raise ConfigError(f"data.mean has {len(mean)} values but the images have {in_channels} channels")
         self.class_names = list(class_names)
         self.net = self.build_network(model, in_channels, mean, std)
+        self.eval_losses = nn.ModuleDict()  # MeanMetrics made on first use (log_loss)
 
     def instantiate_model(self, model: dict, check_size: bool = True, **kwargs: Any) -> nn.Module:
         """The configured model with `kwargs` (channels, outputs), checked against the training size
@@ -132,6 +134,34 @@ class VisionTask(L.LightningModule):
             )
         return loss
 
+    def log_loss(self, stage: str, value: torch.Tensor, batch_size: int, name: str = "loss") -> None:
+        """Log a loss as `<stage>/<name>`: per step and per epoch in training; in evaluation the mean over
+        all samples of all ranks (a MeanMetric weighted by batch size), exact under DDP however the split
+        divides between ranks, where Lightning's reduction would average the ranks' means."""
+        if stage == "train":
+            self.log(
+                f"train/{name}",
+                value,
+                on_step=True,
+                on_epoch=True,
+                prog_bar=name == "loss",
+                batch_size=batch_size,
+            )
+            return
+        key = f"{stage}_{name}"
+        if key not in self.eval_losses:
+            self.eval_losses[key] = MeanMetric().to(self.device)
+        metric = self.eval_losses[key]
+        metric.update(value.detach().float(), batch_size)
+        self.log(
+            f"{stage}/{name}",
+            metric,
+            on_step=False,
+            on_epoch=True,
+            batch_size=batch_size,
+            metric_attribute=f"eval_losses.{key}",
+        )
+
     def validation_step(self, batch: Any, batch_idx: int) -> None:
         self.step(batch, "val")
 
@@ -149,8 +179,24 @@ class VisionTask(L.LightningModule):
         extra = {}
         if "total_steps" in inspect.signature(get_class(sched_cfg["_target_"])).parameters:
             extra["total_steps"] = self.trainer.estimated_stepping_batches  # run length, for one-cycle
+            self._check_schedule_length(extra["total_steps"])
         scheduler = make(optimizer, **extra)
         return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": interval}}
+
+    def _check_schedule_length(self, total_steps: int) -> None:
+        """A run resumed with other trainer settings (a larger max_epochs, other limits or data) would
+        outgrow its fixed-length schedule mid-run; refuse before training, saying what to do instead."""
+        path = self.trainer.ckpt_path
+        if not path:
+            return
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        planned = next(iter(ckpt.get("lr_schedulers") or []), {}).get("total_steps")
+        if planned is not None and planned != total_steps:
+            raise ConfigError(
+                f"{path} was trained on a one-cycle schedule of {planned} steps, these settings need "
+                f"{total_steps} steps: a fixed-length schedule cannot be extended. Resume with the run's "
+                f"own trainer settings, or start a new run from its weights (new schedule): init_from={path}"
+            )
 
     def base_metadata(self) -> dict[str, str]:
         """ONNX metadata every task writes; tasks add their own keys."""
@@ -193,6 +239,73 @@ class VisionTask(L.LightningModule):
         task = cls(**ckpt["hyper_parameters"])
         task.load_state_dict(ckpt["state_dict"])
         return task.eval()
+
+
+def checkpoint_of(path: str | Path) -> Path:
+    """A .ckpt file, or a run dir's best checkpoint (its last one if it has no best)."""
+    path = Path(path)
+    if path.is_dir():
+        for name in ("best.ckpt", "last.ckpt"):
+            if (path / "checkpoints" / name).is_file():
+                return path / "checkpoints" / name
+        raise ConfigError(f"init_from {str(path)!r}: a run dir with checkpoints/best.ckpt or last.ckpt")
+    if path.suffix != ".ckpt" or not path.is_file():
+        raise ConfigError(f"init_from {str(path)!r}: must be an existing .ckpt file or a run dir")
+    return path
+
+
+def init_weights(task: VisionTask, path: str | Path) -> list[str]:
+    """Start `task` from another run's weights (fine-tuning); returns warnings about what did not carry.
+
+    Tensors are matched by name and shape. A tensor that differs only in its first dimension, where the
+    source had one row per class and the task has one per class too (a classifier or a head's class
+    channels), is copied row by row for the classes both know, by name; new classes keep their fresh
+    initialisation. Everything else that does not fit keeps its fresh initialisation too.
+    """
+    path = checkpoint_of(path)
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        source, old_names = ckpt["state_dict"], list(ckpt["hyper_parameters"]["class_names"])
+    except Exception as e:
+        raise ConfigError(f"init_from {str(path)!r} is not a readable cvnets checkpoint ({e})") from e
+    new_names = task.class_names
+    rows = [(i, old_names.index(n)) for i, n in enumerate(new_names) if n in old_names]
+    target = task.state_dict()
+    loaded, remapped, skipped = 0, [], []
+    for key, value in target.items():
+        src = source.get(key)
+        if src is None:
+            skipped.append(key)
+        elif src.shape == value.shape:
+            target[key] = src
+            loaded += 1
+        elif (
+            src.ndim == value.ndim
+            and src.shape[1:] == value.shape[1:]
+            and (src.shape[0], value.shape[0]) == (len(old_names), len(new_names))
+        ):
+            fresh = value.clone()
+            for new, old in rows:
+                fresh[new] = src[old]
+            target[key] = fresh
+            remapped.append(key)
+        else:
+            skipped.append(key)
+    if not loaded:
+        raise ConfigError(f"init_from {str(path)!r}: no weights fit this model (another model or task?)")
+    task.load_state_dict(target)
+    notes = []
+    if remapped:
+        new = [n for n in new_names if n not in old_names]
+        dropped = [n for n in old_names if n not in new_names]
+        notes.append(
+            f"init_from: class rows of {', '.join(remapped)} rebuilt by name; new classes (fresh "
+            f"weights): {', '.join(new) or 'none'}; source classes not in this data: "
+            f"{', '.join(dropped) or 'none'}"
+        )
+    if skipped:
+        notes.append(f"init_from: {len(skipped)} tensors did not fit and start fresh: {', '.join(skipped)}")
+    return notes
 
 
 def resized_examples(inputs: tuple[torch.Tensor, ...], multiple: int) -> list[tuple[torch.Tensor, ...]]:

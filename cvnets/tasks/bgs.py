@@ -167,10 +167,7 @@ class BackgroundSubtractionTask(VisionTask):
             self._timing[0] += len(frame)
             self._timing[1] += time.perf_counter() - start
             self.metric.update(pred, labels, video)
-        on_step = stage == "train"
-        self.log(
-            f"{stage}/loss", loss, on_step=on_step, on_epoch=True, prog_bar=on_step, batch_size=len(frame)
-        )
+        self.log_loss(stage, loss, len(frame))
         return loss
 
     def loss(self, logits: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:

@@ -62,8 +62,7 @@ class ClassificationTask(VisionTask):
         loss = F.cross_entropy(logits, y, label_smoothing=self.hparams.label_smoothing)
         acc = self.accuracy[f"{stage}_"]
         acc(logits, y)
-        on_step = stage == "train"
-        self.log(f"{stage}/loss", loss, on_step=on_step, on_epoch=True, prog_bar=on_step)
+        self.log_loss(stage, loss, len(x))
         self.log(f"{stage}/accuracy", acc, on_step=False, on_epoch=True, prog_bar=True)
         if stage == "test":
             self.confusion.update(logits, y)

@@ -186,7 +186,6 @@ class DetectionTask(VisionTask):
 
     def step(self, batch: Any, stage: str) -> torch.Tensor:
         x, targets = batch
-        on_step = stage == "train"
         out = None
         if hasattr(self.net, "metadata"):  # an ONNX file has no loss to report
             loss = torch.zeros((), device=x.device)
@@ -194,8 +193,8 @@ class DetectionTask(VisionTask):
             out = self(x)
             loss, parts = self.net[1].loss(out, targets)
             for name, value in parts.items():
-                self.log(f"{stage}/loss_{name}", value, on_step=on_step, on_epoch=True, batch_size=len(x))
-        self.log(f"{stage}/loss", loss, on_step=on_step, on_epoch=True, prog_bar=on_step, batch_size=len(x))
+                self.log_loss(stage, value, len(x), name=f"loss_{name}")
+        self.log_loss(stage, loss, len(x))
         if stage in STAGES:
             dets, counts = self.detect(x, self.eval_nms, out)  # the same forward pass as the loss
             self.map[f"{stage}_"].update(*_in_image_coordinates(dets, counts, targets))

@@ -151,8 +151,7 @@ class FlowTask(VisionTask):
             self._timing[0] += n
             self._timing[1] += time.perf_counter() - start
             self.metric.update(pred.float(), flow, valid, occluded, has_occlusion)
-        on_step = stage == "train"
-        self.log(f"{stage}/loss", loss, on_step=on_step, on_epoch=True, prog_bar=on_step, batch_size=n)
+        self.log_loss(stage, loss, n)
         if stage == "train":
             with torch.no_grad():
                 epe = torch.linalg.vector_norm(pred.float() - flow, dim=1)[valid].mean()

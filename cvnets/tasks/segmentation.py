@@ -69,8 +69,7 @@ class SegmentationTask(VisionTask):
         loss = F.cross_entropy(logits, y, ignore_index=IGNORE_INDEX)
         if self.hparams.dice_weight:
             loss = loss + self.hparams.dice_weight * dice_loss(logits, y)
-        on_step = stage == "train"
-        self.log(f"{stage}/loss", loss, on_step=on_step, on_epoch=True, prog_bar=on_step)
+        self.log_loss(stage, loss, len(x))
         if stage in STAGES:
             self.iou[f"{stage}_"].update(logits.argmax(1), y)
         return loss

@@ -1,0 +1,272 @@
+"""Scale-out through the real entry points on CPU processes: torchrun nodes, exact DDP metrics, kill and
+resume under DDP, SLURM's requeue signal, extending a run, init_from, torch.compile, sweeps."""
+
+import json
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+from helpers import REPO_ROOT, SMOKE, metrics, run_entry
+
+from cvnets.data.sampler import EpochShuffleSampler
+from cvnets.distributed import shard
+
+TWO_EPOCHS = (*SMOKE, "trainer.max_epochs=2")
+DDP2 = ("trainer=ddp", "trainer.accelerator=cpu", "trainer.devices=2")
+KILL_AT_5 = ("+callbacks.kill._target_=tests.helpers.SigtermAtStep", "+callbacks.kill.step=5")
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    """One single-process smoke run of two epochs: a checkpoint to evaluate and the reference metrics."""
+    root = tmp_path_factory.mktemp("scale")
+    run_entry("train.py", *TWO_EPOCHS, f"hydra.run.dir={root}/ref", root=root)
+    return root, root / "ref"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_shards_are_disjoint_and_cover_the_epoch():
+    n, world = 101, 3
+    assert sorted(i for r in range(world) for i in shard(n, r, world)) == list(range(n))
+    samplers = [EpochShuffleSampler(n, seed=1, rank=r, world_size=world) for r in range(world)]
+    for s in samplers:
+        s.set_epoch(4)
+    drawn = [list(s) for s in samplers]
+    assert {len(d) for d in drawn} == {34}  # equal step counts on every rank, as DDP needs
+    assert set().union(*map(set, drawn)) == set(range(n))  # the union is the epoch
+    assert sum(map(len, drawn)) - n == 1  # padded by one repeat, not more
+    single = EpochShuffleSampler(n, seed=1)
+    single.set_epoch(4)
+    assert [i for k in range(34) for d in drawn for i in d[k : k + 1]][:n] == list(single)
+
+
+def test_torchrun_two_nodes_train_one_run_in_one_dir(tmp_path):
+    """Two `torchrun --nnodes=2` node processes (static rendezvous on 127.0.0.1, gloo) train one model
+    with debug=smoke (which once lost its limits under trainer=ddp and trained a whole epoch)."""
+    port = _free_port()
+    env = dict(os.environ, PROJECT_ROOT=str(tmp_path), PYTHONUNBUFFERED="1")
+
+    def node(rank: int) -> list[str]:
+        rendezvous = [
+            f"--node-rank={rank}",
+            "--master-addr=127.0.0.1",
+            f"--master-port={port}",
+            "--rdzv-id=two",
+        ]
+        torchrun = [
+            sys.executable,
+            "-m",
+            "torch.distributed.run",
+            "--nnodes=2",
+            "--nproc-per-node=1",
+            *rendezvous,
+        ]
+        return [
+            *torchrun,
+            str(REPO_ROOT / "train.py"),
+            "trainer=ddp",
+            "trainer.devices=1",
+            "trainer.num_nodes=2",
+            *SMOKE,
+        ]
+
+    pipe = {"stdout": subprocess.PIPE, "stderr": subprocess.STDOUT, "text": True}
+    nodes = [subprocess.Popen(node(rank), cwd=tmp_path, env=env, **pipe) for rank in range(2)]
+    logs = [p.communicate(timeout=300)[0] for p in nodes]
+    assert [p.returncode for p in nodes] == [0, 0], logs[0][-3000:] + logs[1][-3000:]
+    (run_dir,) = (tmp_path / "outputs" / "classification").iterdir()
+    assert run_dir.name == "torchrun-two"
+    for name in (
+        "model.onnx",
+        "metrics.json",
+        "checkpoints/best.ckpt",
+        "test_predictions.png",
+        "config.yaml",
+    ):
+        assert (run_dir / name).is_file(), name
+    assert (run_dir / "train.log").is_file() and (run_dir / "train_rank1.log").is_file()
+    assert "MEMBER: 2/2" in logs[1]  # the second node really was rank 1 of this run
+    assert "onnx:" in logs[0] and "onnx:" not in logs[1]  # rank 0 alone exports
+
+
+def test_torchrun_without_common_run_name_is_refused(tmp_path):
+    env = dict(os.environ, WORLD_SIZE="2", RANK="0", TORCHELASTIC_RUN_ID="none", PROJECT_ROOT=str(tmp_path))
+    proc = subprocess.run(
+        [sys.executable, str(REPO_ROOT / "train.py"), *SMOKE], env=env, capture_output=True, text=True
+    )
+    assert proc.returncode == 2 and "--rdzv-id" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_ddp_metrics_equal_single_process_on_an_uneven_split(smoke_run):
+    """101 test digits on 2 ranks (50 + 51, batches of 16): no padding duplicates, no mean of means."""
+    root, ref = smoke_run
+    common = (f"ckpt_path={ref}/checkpoints/best.ckpt", "data.test.size=101", "data.batch_size=16")
+    run_entry("eval.py", *common, f"hydra.run.dir={root}/eval1", root=root)
+    run_entry("eval.py", *common, *DDP2, f"hydra.run.dir={root}/eval2", root=root)
+    one, two = metrics(root / "eval1"), metrics(root / "eval2")
+    assert one.keys() == two.keys()
+    assert {k: v for k, v in one.items() if k != "loss"} == {k: v for k, v in two.items() if k != "loss"}
+    assert two["loss"] == pytest.approx(one["loss"], rel=1e-6)
+
+
+def test_ddp_kill_and_resume_ends_like_an_uninterrupted_ddp_run(tmp_path):
+    run_entry("train.py", *TWO_EPOCHS, *DDP2, f"hydra.run.dir={tmp_path}/full", root=tmp_path)
+    proc = run_entry(
+        "train.py",
+        *TWO_EPOCHS,
+        *DDP2,
+        *KILL_AT_5,
+        f"hydra.run.dir={tmp_path}/killed",
+        root=tmp_path,
+        check=False,
+    )
+    saved = tmp_path / "killed/checkpoints/interrupted.ckpt"
+    assert proc.returncode != 0 and saved.is_file(), proc.stderr[-3000:]
+    assert torch.load(saved, weights_only=True)["global_step"] == 6  # both ranks stopped after step 5
+    run_entry(
+        "train.py",
+        *TWO_EPOCHS,
+        *DDP2,
+        f"ckpt_path={saved}",
+        f"hydra.run.dir={tmp_path}/resumed",
+        root=tmp_path,
+    )
+    assert metrics(tmp_path / "resumed") == metrics(tmp_path / "full")
+
+
+def test_slurm_requeue_signal_saves_requeues_and_resumes_in_the_same_dir(smoke_run, tmp_path):
+    """SIGUSR1 (sbatch --signal=USR1@90) mid-run: Lightning saves hpc_ckpt_1.ckpt and calls `scontrol
+    requeue`, which kills the job as SLURM would; the requeued job (same command, same job id) finds
+    its dir and ends exactly like an uninterrupted run."""
+    _, ref = smoke_run
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    (bin_dir / "scontrol").write_text('#!/bin/sh\necho "$@" >> "$SCONTROL_LOG"\nkill -TERM $PPID\n')
+    (bin_dir / "scontrol").chmod(0o755)
+    slurm = {
+        "PATH": f"{bin_dir}:{os.environ['PATH']}",
+        "SCONTROL_LOG": str(tmp_path / "scontrol.log"),
+        **{"SLURM_JOB_ID": "4242", "SLURM_JOB_NAME": "train", "SLURM_NTASKS": "1", "SLURM_PROCID": "0"},
+        **{"SLURM_NTASKS_PER_NODE": "1", "SLURM_LOCALID": "0", "SLURM_NODEID": "0", "SLURM_NODELIST": "n1"},
+    }
+    usr1 = (*KILL_AT_5, "+callbacks.kill.signal=SIGUSR1")
+    first = run_entry("train.py", *TWO_EPOCHS, *usr1, root=tmp_path, check=False, env=slurm)
+    run_dir = tmp_path / "outputs/classification/slurm4242"
+    assert first.returncode != 0 and (run_dir / "hpc_ckpt_1.ckpt").is_file(), first.stderr[-3000:]
+    assert (tmp_path / "scontrol.log").read_text().split() == ["requeue", "4242"]
+    run_entry("train.py", *TWO_EPOCHS, root=tmp_path, env={**slurm, "SLURM_RESTART_COUNT": "1"})
+    assert metrics(run_dir) == metrics(ref)
+
+
+def test_extending_a_one_cycle_run_is_refused_before_training(smoke_run, tmp_path):
+    root, ref = smoke_run
+    last = ref / "checkpoints/last.ckpt"
+    proc = run_entry(
+        "train.py", *SMOKE, "trainer.max_epochs=3", f"ckpt_path={last}", f"hydra.run.dir={tmp_path}/x",
+        root=root, check=False,
+    )  # fmt: skip
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "cannot be extended" in proc.stderr and f"init_from={last}" in proc.stderr
+    assert not list((tmp_path / "x").glob("checkpoints/*.ckpt"))  # nothing half-made left behind
+
+
+def test_extending_a_run_without_fixed_schedule_trains_on(tmp_path):
+    flat = (*SMOKE, "module.scheduler=null", "export=false")
+    run_entry("train.py", *flat, f"hydra.run.dir={tmp_path}/a", root=tmp_path)
+    last = tmp_path / "a/checkpoints/last.ckpt"
+    run_entry(
+        "train.py",
+        *flat,
+        "trainer.max_epochs=2",
+        f"ckpt_path={last}",
+        f"hydra.run.dir={tmp_path}/b",
+        root=tmp_path,
+    )
+    assert torch.load(tmp_path / "b/checkpoints/last.ckpt", weights_only=True)["global_step"] == 8
+
+
+def test_init_from_a_run_rebuilds_the_head_by_class_name(smoke_run, tmp_path):
+    root, ref = smoke_run
+    run_entry("make_dataset.py", "task=classification", f"out={tmp_path}/digits", "n=200", root=root)
+    data = tmp_path / "digits"
+    for d in data.iterdir():
+        if d.name not in ("0", "1", "9"):
+            subprocess.run(["rm", "-r", str(d)], check=True)
+    (data / "9").rename(data / "nine")
+    proc = run_entry(
+        "train.py", *SMOKE, "data=folder", f"data.root={data}", f"init_from={ref}", "export=false",
+        f"hydra.run.dir={tmp_path}/ft", root=root,
+    )  # fmt: skip
+    out = proc.stdout + proc.stderr
+    assert "new classes (fresh weights): nine" in out and "not in this data: 2, 3, 4, 5, 6, 7, 8, 9" in out
+    ckpt = torch.load(tmp_path / "ft/checkpoints/last.ckpt", weights_only=True)
+    assert ckpt["hyper_parameters"]["class_names"] == ["0", "1", "nine"]
+    assert 0 < ckpt["global_step"] <= 4  # a new run: one smoke epoch from step 0, not the source's 8
+
+    from cvnets.tasks.base import init_weights
+    from cvnets.tasks.classification import ClassificationTask
+
+    source = torch.load(ref / "checkpoints/best.ckpt", weights_only=True)
+    task = ClassificationTask(**{**source["hyper_parameters"], "class_names": ["1", "0", "nine"]})
+    fresh = task.state_dict()["net.1.classifier.4.weight"].clone()
+    init_weights(task, ref)
+    head, src = (
+        task.state_dict()["net.1.classifier.4.weight"],
+        source["state_dict"]["net.1.classifier.4.weight"],
+    )
+    assert torch.equal(head[0], src[1]) and torch.equal(head[1], src[0]) and torch.equal(head[2], fresh[2])
+    assert torch.equal(
+        task.state_dict()["net.1.features.0.weight"], source["state_dict"]["net.1.features.0.weight"]
+    )
+
+
+@pytest.mark.slow
+def test_compile_trains_tests_and_exports_on_cpu(tmp_path):
+    proc = run_entry("train.py", *SMOKE, "module.compile=true", f"hydra.run.dir={tmp_path}/c", root=tmp_path)
+    assert "torch.compile" in proc.stdout + proc.stderr
+    assert (tmp_path / "c/model.onnx").is_file() and (tmp_path / "c/metrics.json").is_file()
+    keys = torch.load(tmp_path / "c/checkpoints/best.ckpt", weights_only=True)["state_dict"]
+    assert not any("_orig_mod" in k for k in keys)  # checkpoints load into an eager model
+
+
+def _sweep_dir(root: Path) -> Path:
+    (sweep,) = (root / "outputs" / "classification").glob("multirun_*")
+    return sweep
+
+
+def test_optuna_sweep_optimizes_the_validation_headline(tmp_path):
+    run_entry(
+        "train.py", "-m", "hparams_search=classification_optuna", "hydra.sweeper.n_trials=3", *SMOKE,
+        "test=false", "export=false", root=tmp_path,
+    )  # fmt: skip
+    sweep = _sweep_dir(tmp_path)
+    objectives = [json.loads((sweep / str(i) / "objective.json").read_text()) for i in range(3)]
+    assert {o["metric"] for o in objectives} == {"val/accuracy"}
+    best = yaml.safe_load((sweep / "optimization_results.yaml").read_text())
+    assert best["best_value"] == max(o["value"] for o in objectives)
+    assert set(best["best_params"]) == {"module.optimizer.lr", "module.optimizer.weight_decay", "model.width"}
+    rows = (sweep / "summary.csv").read_text().splitlines()
+    assert len(rows) == 4 and "module.optimizer.lr" in rows[0] and "val/accuracy" in rows[0]
+    assert (sweep / "summary.md").is_file() and (sweep / "summary.png").is_file()
+
+
+def test_submitit_local_sweep_runs_every_point(tmp_path):
+    run_entry(
+        "train.py", "-m", "hydra/launcher=local_parallel", "module.optimizer.lr=0.001,0.004", *SMOKE,
+        "export=false", root=tmp_path,
+    )  # fmt: skip
+    sweep = _sweep_dir(tmp_path)
+    assert (sweep / ".submitit").is_dir()  # the jobs really went through submitit
+    assert all((sweep / str(i) / "metrics.json").is_file() for i in range(2))
+    table = (sweep / "summary.md").read_text()
+    assert "| 0 | 0.001 |" in table and "| 1 | 0.004 |" in table and "test/accuracy" in table
