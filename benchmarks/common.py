@@ -100,9 +100,12 @@ class ValidationTimer(L.Callback):
 
     def on_fit_start(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         self.start = time.perf_counter()
-        self.path.write_text("")
+        if trainer.is_global_zero:
+            self.path.write_text("")
 
     def on_validation_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if not trainer.is_global_zero:  # one row per validation, whatever the number of ranks
+            return
         row = {k: float(v) for k, v in trainer.callback_metrics.items() if k.startswith("val/")}
         row.update(seconds=time.perf_counter() - self.start, step=trainer.global_step)
         with self.path.open("a") as f:
@@ -202,12 +205,51 @@ def table(rows: list[tuple[str, str, str]]) -> str:
     )
 
 
-def peak_flops(dtype, n: int = 1536, reps: int = 10) -> float:
+def peak_flops(dtype, n: int = 1536, reps: int = 10, device: str = "cpu") -> float:
     """This machine's matmul FLOP/s in `dtype` (bf16 runs ~4x fp32 on CPUs with AMX), measured now."""
     import torch
 
-    a, b = torch.randn(n, n, dtype=dtype), torch.randn(n, n, dtype=dtype)
-    return 2 * n**3 / median_time(lambda: a @ b, reps)
+    a, b = torch.randn(n, n, dtype=dtype, device=device), torch.randn(n, n, dtype=dtype, device=device)
+    if device == "cpu":
+        return 2 * n**3 / median_time(lambda: a @ b, reps)
+    k = 10  # several products per timed call, synchronized once, so launch overhead does not count
+
+    def products() -> None:
+        for _ in range(k):
+            a @ b
+        torch.cuda.synchronize()
+
+    return k * 2 * n**3 / median_time(products, reps)
+
+
+def default_task(task_name: str, *overrides: str):
+    """The config, DataModule and task that `python train.py task=<task_name> overrides` would build."""
+    from hydra import compose, initialize_config_dir
+
+    from cvnets.cli import set_project_root
+    from cvnets.pipeline import build_datamodule, build_task, data_shape
+
+    set_project_root(str(REPO / "train.py"))
+    with initialize_config_dir(str(REPO / "configs"), version_base="1.3"):
+        cfg = compose("train", overrides=[f"task={task_name}", *overrides])
+    datamodule = build_datamodule(cfg)
+    return cfg, datamodule, build_task(cfg, **data_shape(datamodule))
+
+
+def forward_flops(task, datamodule, split: str = "val", count: int = 2) -> float:
+    """Forward FLOPs per sample of `task` on `count` samples of a split (torch's FLOP counter)."""
+    import torch
+    from torch.utils.data import default_collate
+
+    ds = datamodule.dataset(split)
+    collate = getattr(ds, "collate_fn", None) or default_collate
+    inputs = collate([ds[i] for i in range(count)])[0]
+    inputs = tuple(inputs) if isinstance(inputs, list | tuple) else (inputs,)
+    device = next(task.parameters()).device
+    inputs = tuple(x.to(device) for x in inputs)
+    task.eval()
+    with torch.no_grad():
+        return counted_flops(lambda: task(*inputs), task) / count
 
 
 def counted_flops(step: Callable[[], object], module) -> float:

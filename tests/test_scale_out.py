@@ -121,6 +121,8 @@ def test_ddp_metrics_equal_single_process_on_an_uneven_split(smoke_run):
 
 def test_ddp_kill_and_resume_ends_like_an_uninterrupted_ddp_run(tmp_path):
     run_entry("train.py", *TWO_EPOCHS, *DDP2, f"hydra.run.dir={tmp_path}/full", root=tmp_path)
+    assert (tmp_path / "full/train_ddp_process_1.log").is_file()  # Lightning's rank 1 ran, in the same dir
+    assert (tmp_path / "full/model.onnx").is_file() and not (tmp_path / "outputs").exists()
     proc = run_entry(
         "train.py",
         *TWO_EPOCHS,
@@ -270,3 +272,13 @@ def test_submitit_local_sweep_runs_every_point(tmp_path):
     assert all((sweep / str(i) / "metrics.json").is_file() for i in range(2))
     table = (sweep / "summary.md").read_text()
     assert "| 0 | 0.001 |" in table and "| 1 | 0.004 |" in table and "test/accuracy" in table
+
+
+@pytest.mark.skipif(
+    torch.cuda.is_available(), reason="this machine has a GPU: the benchmark would measure it"
+)
+def test_gpu_benchmark_says_plainly_when_there_is_no_gpu():
+    proc = subprocess.run(
+        [sys.executable, "-m", "benchmarks.gpu"], cwd=REPO_ROOT, capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0 and "no CUDA GPU here" in proc.stdout and "nothing measured" in proc.stdout

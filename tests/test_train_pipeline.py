@@ -174,30 +174,6 @@ def test_overfit_debug_overlay_memorizes(tmp_path):
     assert float(rows[-1]["train/accuracy"]) == 1.0 and float(rows[-1]["train/loss_epoch"]) < 0.05
 
 
-def test_ddp_two_cpu_processes_share_one_run_dir(tmp_path):
-    run_dir = tmp_path / "ddp"
-    limits = (
-        "+trainer.limit_train_batches=4",
-        "+trainer.limit_val_batches=2",
-        "+trainer.limit_test_batches=2",
-    )
-    run_entry(
-        "train.py",
-        "trainer=ddp",
-        "trainer.accelerator=cpu",
-        "trainer.devices=2",
-        "trainer.max_epochs=1",
-        *limits,
-        "data.num_workers=0",
-        "data.batch_size=16",
-        f"hydra.run.dir={run_dir}",
-        root=tmp_path,
-    )
-    assert (run_dir / "model.onnx").is_file() and (run_dir / "metrics.json").is_file()
-    assert (run_dir / "train_ddp_process_1.log").is_file()  # rank 1 ran, in the same dir
-    assert not (tmp_path / "outputs").exists()
-
-
 def test_predict_frames_digits_in_the_forms_users_have(trained, tmp_path):
     """A digit model's ONNX file says `digit` framing; predict.py reads dark ink on light paper, a small
     digit off-centre on a page and an unevenly lit page as it reads the MNIST-framed digit."""
