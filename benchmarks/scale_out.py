@@ -1,6 +1,7 @@
 """Scale-out benchmarks, measured in this one run (timings on shared machines vary: compare ratios).
 
-    .venv/bin/python -m benchmarks.scale_out            # ~8 minutes on 2 CPU cores
+    .venv/bin/python -m benchmarks.scale_out            # ~5 minutes on 2 CPU cores
+    .venv/bin/python -m benchmarks.scale_out --paper    # part 2 alone (a minute)
 
 1. The default classification run as one process with 2 threads against 2 DDP processes with 1 thread
    each (`trainer=ddp trainer.devices=2`): the same model, data, schedule and global batch (128 = 2 x 64),
@@ -13,6 +14,7 @@
 
 import json
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -75,15 +77,9 @@ def scaling(row: dict) -> dict[str, tuple[float, float, float]]:
     return out
 
 
-def main() -> None:
-    with tempfile.TemporaryDirectory() as d:
-        runs = ddp_against_one_process(Path(d))
-    costs = model_costs()
-
+def measured_section(runs: dict) -> str:
     lines = [
         f"Machine: {machine()}. Command: `.venv/bin/python -m benchmarks.scale_out`.",
-        "",
-        "### One process against two DDP processes on this machine (default classification run)",
         "",
         "Same model, data, one-cycle schedule and global batch (128 = 2 x 64 under DDP); gloo all-reduce.",
         "",
@@ -91,52 +87,80 @@ def main() -> None:
         "| test accuracy |",
         "| --- | --- | --- | --- | --- | --- |",
     ]
-    speeds = {}
+    speeds = []
     for name, r in runs.items():
         last = r["curve"][-1]
-        speeds[name] = last["step"] * 128 / last["seconds"]
+        speeds.append(last["step"] * 128 / last["seconds"])
         reach = _time_to(r["curve"], "val/accuracy", TARGET)
         best = max(row["val/accuracy"] for row in r["curve"])
         lines.append(
-            f"| {name} | {r['wall']:.0f} | {speeds[name]:.0f} | {reach if reach is None else f'{reach:.0f}'} "
+            f"| {name} | {r['wall']:.0f} | {speeds[-1]:.0f} | {reach if reach is None else f'{reach:.0f}'} "
             f"| {best:.4f} | {r['test']['accuracy']:.4f} |"
         )
-    one, two = speeds.values()
     lines += [
         "",
-        f"Two DDP processes train at {two / one:.2f}x the samples/s of one process with both cores "
+        f"Two DDP processes train at {speeds[1] / speeds[0]:.2f}x the samples/s of one process with both "
+        "cores "
         "(samples/s over the fit, validations included). On one machine DDP splits the same cores and adds "
         "an all-reduce per step: it pays across machines or GPUs, not here.",
-        "",
-        "### On paper: 8 GPUs",
+    ]
+    return "## Scale-out: one process against two DDP processes (default classification run)\n\n" + "\n".join(
+        lines
+    )
+
+
+def paper_section(costs: list[dict]) -> str:
+    ethernet = "100 Gbit Ethernet (8 nodes x 1 GPU)"
+    lines = [
+        f"Measured here: parameters and FLOPs of each default model ({machine()}). Command: "
+        "`.venv/bin/python -m benchmarks.scale_out --paper`.",
         "",
         "Per step, data-parallel training all-reduces every gradient: `G = 4 bytes x parameters` (fp32 "
         "gradients, also under bf16 autocast). A ring all-reduce over N GPUs moves `2 (N-1)/N x G` bytes "
         "through each link and takes `t_ar = 2 (N-1)/N x G / B + 2 (N-1) x a` (bus bandwidth B, per-hop "
         "latency a). A step computes `t_c = 3 x F x b / R` (F forward FLOPs per sample, counted here; b "
         f"the default batch per GPU; R = {SUSTAINED / 1e12:.0f} TFLOP/s sustained, an assumption: about 10% "
-        "of an H100's dense bf16 peak, which small convnets rarely exceed). Efficiency without overlap "
-        "`t_c / (t_c + t_ar)`; with DDP's bucketed overlap of all-reduce and backward at best "
-        "`t_c / max(t_c, t_ar)`. Links: NVLink at 300 GB/s bus bandwidth (H100 SXM: 900 GB/s NVLink total "
-        "per GPU), a = 5 us; 100 and 10 Gbit Ethernet at 90% of line rate, a = 30 and 50 us.",
+        "of an H100's dense bf16 peak). Efficiency without overlap `t_c / (t_c + t_ar)`; with DDP's bucketed "
+        "overlap of all-reduce and backward at best `t_c / max(t_c, t_ar)`. Links: NVLink at 300 GB/s bus "
+        "bandwidth (H100 SXM: 900 GB/s NVLink in total per GPU), a = 5 us; 100 and 10 Gbit Ethernet at 90% "
+        "of line rate, a = 30 and 50 us. The last column is the batch per GPU at which `t_c = 4 t_ar` over "
+        "100 Gbit Ethernet (80% without overlap): `b = 4 t_ar R / (3 F)`.",
         "",
         "| task | model | params | all-reduce per step | train GFLOP per sample | batch | t_c (ms) |"
-        + "".join(f" {link}: t_ar (ms), efficiency |" for link in LINKS),
-        "| --- | --- | --- | --- | --- | --- | --- |" + " --- |" * len(LINKS),
+        + "".join(f" {link}: t_ar (ms), efficiency |" for link in LINKS)
+        + " batch per GPU for 80% over 100 GbE |",
+        "| --- | --- | --- | --- | --- | --- | --- |" + " --- |" * (len(LINKS) + 1),
     ]
     for row in costs:
         compute_ms = 1e3 * row["train_flops"] * row["batch"] / SUSTAINED
-        cells = [f" {ms:.2f}, {lo:.0%} (overlap {hi:.0%}) |" for ms, lo, hi in scaling(row).values()]
+        links = scaling(row)
+        cells = [f" {ms:.2f}, {lo:.0%} (overlap {hi:.0%}) |" for ms, lo, hi in links.values()]
+        b80 = 4 * links[ethernet][0] / 1e3 * SUSTAINED / row["train_flops"]
         lines.append(
             f"| {row['task']} | {row['model']} | {row['params'] / 1e6:.2f} M "
             f"| {row['grad_bytes'] / 1e6:.1f} MB "
-            f"| {row['train_flops'] / 1e9:.3f} | {row['batch']} | {compute_ms:.2f} |" + "".join(cells)
+            f"| {row['train_flops'] / 1e9:.3f} | {row['batch']} | {compute_ms:.2f} |"
+            + "".join(cells)
+            + f" {b80:.0f} |"
         )
-    write_section(
-        "scale_out", "## Scale-out (DDP on CPU processes; 8-GPU scaling on paper)\n\n" + "\n".join(lines)
-    )
-    print(json.dumps({"speeds": speeds, "costs": costs}, indent=2))
+    lines += [
+        "",
+        "Caveat: at these batch sizes a GPU step of such small models is bound by kernel launches (a few ms "
+        "for the hundreds of kernels of a forward and backward) more than by FLOPs, so the real t_c is "
+        "larger than the FLOP-based one above and the real efficiencies higher; the all-reduce volumes and "
+        "the formula hold as they are.",
+    ]
+    return "## Scale-out on paper: gradient all-reduce and 8-GPU scaling\n\n" + "\n".join(lines)
+
+
+def main(argv: list[str]) -> None:
+    if "--paper" not in argv:
+        with tempfile.TemporaryDirectory() as d:
+            write_section("scale_out", measured_section(ddp_against_one_process(Path(d))))
+    costs = model_costs()
+    write_section("scale_out_paper", paper_section(costs))
+    print(json.dumps(costs, indent=2))
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])

@@ -29,6 +29,14 @@ def smoke_run(tmp_path_factory):
     return root, root / "ref"
 
 
+@pytest.fixture(scope="module")
+def ddp_reference(tmp_path_factory):
+    """An uninterrupted 2-process DDP run (Lightning's launcher) of two smoke epochs."""
+    root = tmp_path_factory.mktemp("ddp")
+    run_entry("train.py", *TWO_EPOCHS, *DDP2, f"hydra.run.dir={root}/full", root=root)
+    return root / "full"
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -119,10 +127,10 @@ def test_ddp_metrics_equal_single_process_on_an_uneven_split(smoke_run):
     assert two["loss"] == pytest.approx(one["loss"], rel=1e-6)
 
 
-def test_ddp_kill_and_resume_ends_like_an_uninterrupted_ddp_run(tmp_path):
-    run_entry("train.py", *TWO_EPOCHS, *DDP2, f"hydra.run.dir={tmp_path}/full", root=tmp_path)
-    assert (tmp_path / "full/train_ddp_process_1.log").is_file()  # Lightning's rank 1 ran, in the same dir
-    assert (tmp_path / "full/model.onnx").is_file() and not (tmp_path / "outputs").exists()
+def test_ddp_kill_and_resume_ends_like_an_uninterrupted_ddp_run(ddp_reference, tmp_path):
+    full = ddp_reference
+    assert (full / "train_ddp_process_1.log").is_file()  # Lightning's rank 1 ran, in the same dir
+    assert (full / "model.onnx").is_file() and not (full.parent / "outputs").exists()
     proc = run_entry(
         "train.py",
         *TWO_EPOCHS,
@@ -143,31 +151,52 @@ def test_ddp_kill_and_resume_ends_like_an_uninterrupted_ddp_run(tmp_path):
         f"hydra.run.dir={tmp_path}/resumed",
         root=tmp_path,
     )
-    assert metrics(tmp_path / "resumed") == metrics(tmp_path / "full")
+    assert metrics(tmp_path / "resumed") == metrics(full)
 
 
-def test_slurm_requeue_signal_saves_requeues_and_resumes_in_the_same_dir(smoke_run, tmp_path):
-    """SIGUSR1 (sbatch --signal=USR1@90) mid-run: Lightning saves hpc_ckpt_1.ckpt and calls `scontrol
-    requeue`, which kills the job as SLURM would; the requeued job (same command, same job id) finds
-    its dir and ends exactly like an uninterrupted run."""
-    _, ref = smoke_run
+def _srun(tmp_path: Path, *overrides: str, env: dict[str, str]) -> list[subprocess.CompletedProcess]:
+    """Two tasks of one SLURM job step on this machine, with the environment srun gives its tasks, in one
+    process group (what `scontrol requeue` ends)."""
+    port = str(_free_port())
+    procs: list[subprocess.Popen] = []
+    for rank in range(2):
+        task_env = {
+            **os.environ, **env, "PROJECT_ROOT": str(tmp_path), "MASTER_PORT": port,
+            "SLURM_NODELIST": "127.0.0.1", "SLURM_JOB_ID": "4242", "SLURM_JOB_NAME": "train",
+            "SLURM_NTASKS": "2", "SLURM_NTASKS_PER_NODE": "2", "SLURM_NNODES": "1", "SLURM_NODEID": "0",
+            "SLURM_PROCID": str(rank), "SLURM_LOCALID": str(rank),
+        }  # fmt: skip
+        group = procs[0].pid if procs else 0
+        command = [sys.executable, str(REPO_ROOT / "train.py"), *overrides]
+        pipe = {"stdout": subprocess.PIPE, "stderr": subprocess.STDOUT, "text": True}
+        procs.append(subprocess.Popen(command, cwd=tmp_path, env=task_env, process_group=group, **pipe))
+    outputs = [p.communicate(timeout=300)[0] for p in procs]
+    return [
+        subprocess.CompletedProcess(p.args, p.returncode, out) for p, out in zip(procs, outputs, strict=True)
+    ]
+
+
+def test_slurm_requeue_under_srun_saves_requeues_and_resumes_in_the_same_dir(ddp_reference, tmp_path):
+    """Two srun tasks (DDP through Lightning's SLURM environment) get SIGUSR1 mid-run, as sbatch
+    --signal=USR1@90 sends it: both save hpc_ckpt_1.ckpt at the same step and rank 0 calls `scontrol
+    requeue`, which ends the job's tasks as SLURM does; the requeued job (same command, same job id) finds
+    its dir and ends exactly like an uninterrupted DDP run."""
     bin_dir = tmp_path / "bin"
     bin_dir.mkdir()
-    (bin_dir / "scontrol").write_text('#!/bin/sh\necho "$@" >> "$SCONTROL_LOG"\nkill -TERM $PPID\n')
+    scontrol = '#!/bin/sh\ntrap "" TERM\necho "$@" >> "$SCONTROL_LOG"\nkill -TERM -$(ps -o pgid= -p $PPID | tr -d " ")\n'
+    (bin_dir / "scontrol").write_text(scontrol)
     (bin_dir / "scontrol").chmod(0o755)
-    slurm = {
-        "PATH": f"{bin_dir}:{os.environ['PATH']}",
-        "SCONTROL_LOG": str(tmp_path / "scontrol.log"),
-        **{"SLURM_JOB_ID": "4242", "SLURM_JOB_NAME": "train", "SLURM_NTASKS": "1", "SLURM_PROCID": "0"},
-        **{"SLURM_NTASKS_PER_NODE": "1", "SLURM_LOCALID": "0", "SLURM_NODEID": "0", "SLURM_NODELIST": "n1"},
-    }
+    env = {"PATH": f"{bin_dir}:{os.environ['PATH']}", "SCONTROL_LOG": str(tmp_path / "scontrol.log")}
     usr1 = (*KILL_AT_5, "+callbacks.kill.signal=SIGUSR1")
-    first = run_entry("train.py", *TWO_EPOCHS, *usr1, root=tmp_path, check=False, env=slurm)
+    first = _srun(tmp_path, *TWO_EPOCHS, *DDP2, *usr1, env=env)
     run_dir = tmp_path / "outputs/classification/slurm4242"
-    assert first.returncode != 0 and (run_dir / "hpc_ckpt_1.ckpt").is_file(), first.stderr[-3000:]
-    assert (tmp_path / "scontrol.log").read_text().split() == ["requeue", "4242"]
-    run_entry("train.py", *TWO_EPOCHS, root=tmp_path, env={**slurm, "SLURM_RESTART_COUNT": "1"})
-    assert metrics(run_dir) == metrics(ref)
+    assert all(p.returncode != 0 for p in first), first[0].stdout[-3000:]
+    assert (run_dir / "hpc_ckpt_1.ckpt").is_file() and (run_dir / "train_rank1.log").is_file()
+    assert (tmp_path / "scontrol.log").read_text().split() == ["requeue", "4242"]  # rank 0 alone requeued
+    again = _srun(tmp_path, *TWO_EPOCHS, *DDP2, env={**env, "SLURM_RESTART_COUNT": "1"})
+    assert [p.returncode for p in again] == [0, 0], again[0].stdout[-3000:]
+    assert "requeued SLURM job: resuming from" in again[0].stdout
+    assert metrics(run_dir) == metrics(ddp_reference)
 
 
 def test_extending_a_one_cycle_run_is_refused_before_training(smoke_run, tmp_path):
@@ -282,3 +311,18 @@ def test_gpu_benchmark_says_plainly_when_there_is_no_gpu():
         [sys.executable, "-m", "benchmarks.gpu"], cwd=REPO_ROOT, capture_output=True, text=True, timeout=120
     )
     assert proc.returncode == 0 and "no CUDA GPU here" in proc.stdout and "nothing measured" in proc.stdout
+
+
+@pytest.mark.parametrize("task", ["classification", "segmentation", "bgs", "detection", "flow"])
+def test_every_task_has_a_search_space_over_keys_it_has(task):
+    """Each task's Optuna config composes (with -m's sweeper) and names keys that exist in its config."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    with initialize_config_dir(str(REPO_ROOT / "configs"), version_base="1.3"):
+        cfg = compose("train", overrides=[f"hparams_search={task}_optuna"], return_hydra_config=True)
+    sweeper = cfg.hydra.sweeper
+    assert sweeper._target_.endswith("OptunaSweeper") and cfg.task_name == task
+    assert sweeper.direction == ("minimize" if cfg.headline_mode == "min" else "maximize")
+    for key in sweeper.params:
+        assert OmegaConf.select(cfg, key, default="MISSING") != "MISSING", key
