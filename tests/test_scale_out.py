@@ -183,7 +183,11 @@ def test_slurm_requeue_under_srun_saves_requeues_and_resumes_in_the_same_dir(ddp
     its dir and ends exactly like an uninterrupted DDP run."""
     bin_dir = tmp_path / "bin"
     bin_dir.mkdir()
-    scontrol = '#!/bin/sh\ntrap "" TERM\necho "$@" >> "$SCONTROL_LOG"\nkill -TERM -$(ps -o pgid= -p $PPID | tr -d " ")\n'
+    # Records the call, then ends every task of the job (the process group of its caller), as SLURM does.
+    scontrol = (
+        '#!/bin/sh\ntrap "" TERM\necho "$@" >> "$SCONTROL_LOG"\n'
+        'kill -TERM -$(ps -o pgid= -p $PPID | tr -d " ")\n'
+    )
     (bin_dir / "scontrol").write_text(scontrol)
     (bin_dir / "scontrol").chmod(0o755)
     env = {"PATH": f"{bin_dir}:{os.environ['PATH']}", "SCONTROL_LOG": str(tmp_path / "scontrol.log")}
