@@ -175,13 +175,11 @@ def _resume_point(out: Path, ckpt_path: str | None) -> str | None:
         newest = max(saved, key=lambda p: p.stat().st_mtime)
         log.info("requeued SLURM job: resuming from %s", newest)
         return str(newest)
-    if is_rank_zero():
-        stale = sorted(p.name for p in saved)
-        raise ConfigError(
-            f"run dir {out} already has checkpoints ({', '.join(stale)}): resume with "
-            f"ckpt_path={max(saved, key=lambda p: p.stat().st_mtime)} or train into a new hydra.run.dir"
-        )
-    return None
+    # Every rank sees the same dir and refuses (none trains before all have joined), so none waits alone.
+    raise ConfigError(
+        f"run dir {out} already has checkpoints ({', '.join(sorted(p.name for p in saved))}): resume with "
+        f"ckpt_path={max(saved, key=lambda p: p.stat().st_mtime)} or train into a new hydra.run.dir"
+    )
 
 
 def train(cfg: DictConfig) -> dict[str, Any]:
