@@ -182,6 +182,35 @@ def _resume_point(out: Path, ckpt_path: str | None) -> str | None:
     )
 
 
+_LAUNCHER_ENV = ("LOCAL_RANK", "NODE_RANK", "WORLD_SIZE", "MASTER_ADDR", "MASTER_PORT", "PL_GLOBAL_SEED")
+_SWEEP_ENV = {k: os.environ[k] for k in _LAUNCHER_ENV if k in os.environ}  # as the sweep process started
+
+
+def _children_run_this_job(out: Path) -> None:
+    """Inside a `-m` sweep, make Lightning's DDP launcher start this job's ranks, not the sweep again.
+
+    Lightning builds its children's command from `sys.argv` and `hydra.run.dir`; in a multirun those are
+    the sweep's command line (every child would run the whole sweep) and the single-run dir template.
+    """
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+    from omegaconf import read_write
+
+    if not HydraConfig.initialized() or HydraConfig.get().mode != RunMode.MULTIRUN:
+        return
+    for key in _LAUNCHER_ENV:  # what the previous job's launcher left: this job must start its own ranks
+        if key in _SWEEP_ENV:
+            os.environ[key] = _SWEEP_ENV[key]
+        else:
+            os.environ.pop(key, None)
+    if torch.distributed.is_available() and torch.distributed.is_initialized():
+        torch.distributed.destroy_process_group()
+    hydra_cfg = HydraConfig.get()
+    sys.argv = [sys.argv[0], *hydra_cfg.overrides.task]
+    with read_write(hydra_cfg.run):
+        hydra_cfg.run.dir = str(out)
+
+
 def train(cfg: DictConfig) -> dict[str, Any]:
     """Fit, test the best checkpoint, export it; returns the test metrics and where things went."""
     out = Path(cfg.paths.output_dir)
@@ -199,6 +228,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
             log.warning(note)
     ckpt_path = _resume_point(out, ckpt_path)
     trainer = build_trainer(cfg, task)
+    _children_run_this_job(out)
     # torch.compile: Lightning's own wrapping of the steps; undone after fit, so test and export run eager.
     fit_model = task
     if cfg.module.get("compile"):

@@ -330,3 +330,17 @@ def test_every_task_has_a_search_space_over_keys_it_has(task):
     assert sweeper.direction == ("minimize" if cfg.headline_mode == "min" else "maximize")
     for key in sweeper.params:
         assert OmegaConf.select(cfg, key, default="MISSING") != "MISSING", key
+
+
+def test_a_sweep_of_ddp_runs_starts_each_jobs_own_ranks(tmp_path):
+    """`-m` with trainer=ddp: Lightning's launcher restarts the command line it was given, which in a
+    sweep is the whole sweep; each job's ranks must run that job, in its dir, one job after the other."""
+    run_entry(
+        "train.py", "-m", *DDP2, *SMOKE, "export=false", "module.optimizer.lr=0.001,0.002", root=tmp_path
+    )
+    sweep = _sweep_dir(tmp_path)  # one sweep dir: no child started a sweep of its own
+    for job in ("0", "1"):
+        assert (sweep / job / "metrics.json").is_file() and (
+            sweep / job / "train_ddp_process_1.log"
+        ).is_file()
+    assert "| 1 | 0.002 |" in (sweep / "summary.md").read_text()
