@@ -6,8 +6,11 @@ Launchers: Lightning's own (`trainer.devices=N`: it starts the other ranks with 
 the job id, which a requeued job keeps, so it resumes in the same dir).
 """
 
+import logging
 import os
+import sys
 from datetime import datetime, timedelta
+from pathlib import Path
 from typing import Any
 
 from cvnets.errors import ConfigError
@@ -107,3 +110,57 @@ def shard(count: int, rank: int, world_size: int) -> range:
     """Rank `rank`'s contiguous share of `count` items for evaluation: the shares are disjoint, their
     union is all items, none is repeated (sizes differ by at most one), so summed metrics are exact."""
     return range(rank * count // world_size, (rank + 1) * count // world_size)
+
+
+def resume_point(out: Path, ckpt_path: str | None) -> str | None:
+    """The checkpoint to resume from: the one asked for; in a requeued SLURM job (preempted, timed out, or
+    requeued by Lightning on SIGUSR1 or by submitit) the newest one its run dir holds; else none. A rerun
+    in a used dir must say what it wants (Lightning would silently resume from its files)."""
+    if ckpt_path is not None:
+        return ckpt_path
+    saved = [*out.glob("hpc_ckpt_*.ckpt"), *(out / "checkpoints").glob("*.ckpt")]
+    if not saved:
+        return None
+    requeued = int(os.environ.get("SLURM_RESTART_COUNT", "0")) > 0 or any(
+        p.name.startswith("hpc_") for p in saved
+    )
+    if in_slurm_job() and requeued:
+        newest = max(saved, key=lambda p: p.stat().st_mtime)
+        logging.getLogger("cvnets").info("requeued SLURM job: resuming from %s", newest)
+        return str(newest)
+    # Every rank sees the same dir and refuses (none trains before all have joined), so none waits alone.
+    raise ConfigError(
+        f"run dir {out} already has checkpoints ({', '.join(sorted(p.name for p in saved))}): resume with "
+        f"ckpt_path={max(saved, key=lambda p: p.stat().st_mtime)} or train into a new hydra.run.dir"
+    )
+
+
+_LAUNCHER_ENV = ("LOCAL_RANK", "NODE_RANK", "WORLD_SIZE", "MASTER_ADDR", "MASTER_PORT", "PL_GLOBAL_SEED")
+_SWEEP_ENV = {k: os.environ[k] for k in _LAUNCHER_ENV if k in os.environ}  # as the sweep process started
+
+
+def prepare_sweep_job(out: Path) -> None:
+    """Inside a `-m` sweep, make Lightning's DDP launcher start this job's ranks, not the sweep again.
+
+    Lightning builds its children's command from `sys.argv` and `hydra.run.dir`; in a multirun those are
+    the sweep's command line (every child would run the whole sweep) and the single-run dir template.
+    """
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+    from omegaconf import read_write
+
+    if not HydraConfig.initialized() or HydraConfig.get().mode != RunMode.MULTIRUN:
+        return
+    for key in _LAUNCHER_ENV:  # what the previous job's launcher left: this job must start its own ranks
+        if key in _SWEEP_ENV:
+            os.environ[key] = _SWEEP_ENV[key]
+        else:
+            os.environ.pop(key, None)
+    import torch
+
+    if torch.distributed.is_available() and torch.distributed.is_initialized():
+        torch.distributed.destroy_process_group()
+    hydra_cfg = HydraConfig.get()
+    sys.argv = [sys.argv[0], *hydra_cfg.overrides.task]
+    with read_write(hydra_cfg.run):
+        hydra_cfg.run.dir = str(out)

@@ -21,7 +21,7 @@ from torch.utils.data import default_collate
 
 from cvnets.callbacks import AtomicCheckpointIO
 from cvnets.data import DataModule
-from cvnets.distributed import in_slurm_job, is_rank_zero
+from cvnets.distributed import is_rank_zero, prepare_sweep_job, resume_point
 from cvnets.errors import ConfigError
 from cvnets.export import export_onnx
 from cvnets.sweep import OBJECTIVE_FILE
@@ -159,58 +159,6 @@ def export_task(task: VisionTask, datamodule: DataModule, path: Path, batch: int
     return path
 
 
-def _resume_point(out: Path, ckpt_path: str | None) -> str | None:
-    """The checkpoint to resume from: the one asked for; in a requeued SLURM job (preempted, timed out, or
-    requeued by Lightning on SIGUSR1 or by submitit) the newest one its run dir holds; else none. A rerun
-    in a used dir must say what it wants (Lightning would silently resume from its files)."""
-    if ckpt_path is not None:
-        return ckpt_path
-    saved = [*out.glob("hpc_ckpt_*.ckpt"), *(out / "checkpoints").glob("*.ckpt")]
-    if not saved:
-        return None
-    requeued = int(os.environ.get("SLURM_RESTART_COUNT", "0")) > 0 or any(
-        p.name.startswith("hpc_") for p in saved
-    )
-    if in_slurm_job() and requeued:
-        newest = max(saved, key=lambda p: p.stat().st_mtime)
-        log.info("requeued SLURM job: resuming from %s", newest)
-        return str(newest)
-    # Every rank sees the same dir and refuses (none trains before all have joined), so none waits alone.
-    raise ConfigError(
-        f"run dir {out} already has checkpoints ({', '.join(sorted(p.name for p in saved))}): resume with "
-        f"ckpt_path={max(saved, key=lambda p: p.stat().st_mtime)} or train into a new hydra.run.dir"
-    )
-
-
-_LAUNCHER_ENV = ("LOCAL_RANK", "NODE_RANK", "WORLD_SIZE", "MASTER_ADDR", "MASTER_PORT", "PL_GLOBAL_SEED")
-_SWEEP_ENV = {k: os.environ[k] for k in _LAUNCHER_ENV if k in os.environ}  # as the sweep process started
-
-
-def _children_run_this_job(out: Path) -> None:
-    """Inside a `-m` sweep, make Lightning's DDP launcher start this job's ranks, not the sweep again.
-
-    Lightning builds its children's command from `sys.argv` and `hydra.run.dir`; in a multirun those are
-    the sweep's command line (every child would run the whole sweep) and the single-run dir template.
-    """
-    from hydra.core.hydra_config import HydraConfig
-    from hydra.types import RunMode
-    from omegaconf import read_write
-
-    if not HydraConfig.initialized() or HydraConfig.get().mode != RunMode.MULTIRUN:
-        return
-    for key in _LAUNCHER_ENV:  # what the previous job's launcher left: this job must start its own ranks
-        if key in _SWEEP_ENV:
-            os.environ[key] = _SWEEP_ENV[key]
-        else:
-            os.environ.pop(key, None)
-    if torch.distributed.is_available() and torch.distributed.is_initialized():
-        torch.distributed.destroy_process_group()
-    hydra_cfg = HydraConfig.get()
-    sys.argv = [sys.argv[0], *hydra_cfg.overrides.task]
-    with read_write(hydra_cfg.run):
-        hydra_cfg.run.dir = str(out)
-
-
 def train(cfg: DictConfig) -> dict[str, Any]:
     """Fit, test the best checkpoint, export it; returns the test metrics and where things went."""
     out = Path(cfg.paths.output_dir)
@@ -226,23 +174,26 @@ def train(cfg: DictConfig) -> dict[str, Any]:
             raise ConfigError("give ckpt_path (resume a run) or init_from (start a new run from its weights)")
         for note in init_weights(task, cfg.init_from):
             log.warning(note)
-    ckpt_path = _resume_point(out, ckpt_path)
+    ckpt_path = resume_point(out, ckpt_path)
     trainer = build_trainer(cfg, task)
-    _children_run_this_job(out)
+    prepare_sweep_job(out)
     # torch.compile: Lightning's own wrapping of the steps; undone after fit, so test and export run eager.
-    fit_model = task
-    if cfg.module.get("compile"):
+    compiled = bool(cfg.module.get("compile"))
+    if compiled:
         log.info("module.compile=true: training and evaluation steps run through torch.compile")
-        fit_model = from_compiled(torch.compile(task))
     try:
-        trainer.fit(fit_model, datamodule=datamodule, ckpt_path=ckpt_path)
+        trainer.fit(
+            from_compiled(torch.compile(task)) if compiled else task,
+            datamodule=datamodule,
+            ckpt_path=ckpt_path,
+        )
     except SystemExit as e:  # Lightning exits after Ctrl-C or SIGTERM, once callbacks saved what they save
         saved = out / "checkpoints" / "interrupted.ckpt"
         if trainer.is_global_zero and saved.is_file():
             print(f"\ninterrupted; resume with: python train.py ... ckpt_path={saved}", file=sys.stderr)
         raise SystemExit(e.code or 1) from e  # SIGTERM exits 0 in Lightning: the run did not finish
     finally:
-        if task._compiler_ctx is not None:
+        if compiled:
             to_uncompiled(task)
     best = getattr(trainer.checkpoint_callback, "best_model_path", "") or None
     score = getattr(trainer.checkpoint_callback, "best_model_score", None)
