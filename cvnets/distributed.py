@@ -54,11 +54,24 @@ def _torchrun_ranks() -> bool:
     return int(os.environ.get("WORLD_SIZE", "1")) > 1 and "TORCHELASTIC_RUN_ID" in os.environ
 
 
+def _user_started_node() -> int | None:
+    """The node rank of a node process a user started for Lightning's own launcher (NODE_RANK set by
+    hand on every node, before Lightning sets LOCAL_RANK for the ranks it starts)."""
+    if "NODE_RANK" in os.environ and "LOCAL_RANK" not in os.environ and launched_rank() is None:
+        return int(os.environ["NODE_RANK"])
+    return None
+
+
 def check_launch(argv: list[str]) -> None:
     """Refuse, before Hydra composes anything, a launch whose processes would write to different dirs."""
     given = any(a.startswith(("hydra.run.dir=", "hydra.sweep.dir=")) for a in argv)
     if _torchrun_ranks() and os.environ["TORCHELASTIC_RUN_ID"] in ("", "none") and not given:
         raise ConfigError(_NO_RUN_ID)
+    if _user_started_node() is not None and not given:
+        raise ConfigError(
+            "NODE_RANK is set (nodes started by hand for Lightning's launcher): give hydra.run.dir=DIR, "
+            "the same on every node, so they write one run"
+        )
 
 
 def launched_rank() -> int | None:
@@ -80,15 +93,15 @@ def is_rank_zero() -> bool:
 
 
 def log_suffix() -> str:
-    """`_rank<N>` in the log file name of a launched rank other than 0, so processes never share a file
-    (Lightning names its own children's logs train_ddp_process_<N>.log)."""
-    rank = launched_rank()
-    return f"_rank{rank}" if rank else ""
+    """`_rank<N>` (`_node<N>`) in the log file name of a rank (a node) other than 0 that its launcher (the
+    user) started, so processes never share a file; Lightning names its children train_ddp_process_<N>."""
+    rank, node = launched_rank(), _user_started_node()
+    return f"_rank{rank}" if rank else f"_node{node}" if node else ""
 
 
 def hydra_subdir() -> str | None:
     """Where Hydra saves the composed config (`.hydra/`): written by rank 0 only."""
-    return ".hydra" if not launched_rank() else None
+    return None if launched_rank() or _user_started_node() else ".hydra"
 
 
 def gpus_per_node(accelerator: str, devices: int | str) -> int:

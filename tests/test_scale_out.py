@@ -107,6 +107,35 @@ def test_torchrun_two_nodes_train_one_run_in_one_dir(tmp_path):
     assert "onnx:" in logs[0] and "onnx:" not in logs[1]  # rank 0 alone exports
 
 
+def test_two_nodes_started_by_hand_for_lightnings_launcher_write_one_run(tmp_path):
+    """NODE_RANK=0|1 MASTER_ADDR MASTER_PORT on each node, as Lightning documents; one hydra.run.dir."""
+    port, run_dir = str(_free_port()), tmp_path / "run"
+    command = [
+        sys.executable,
+        str(REPO_ROOT / "train.py"),
+        "trainer=ddp",
+        "trainer.devices=1",
+        "trainer.num_nodes=2",
+    ]
+    pipe = {"stdout": subprocess.PIPE, "stderr": subprocess.STDOUT, "text": True}
+    nodes = [
+        subprocess.Popen(
+            [*command, *SMOKE, f"hydra.run.dir={run_dir}"],
+            cwd=tmp_path,
+            env=dict(os.environ, NODE_RANK=str(rank), MASTER_ADDR="127.0.0.1", MASTER_PORT=port),
+            **pipe,
+        )
+        for rank in range(2)
+    ]
+    logs = [p.communicate(timeout=300)[0] for p in nodes]
+    assert [p.returncode for p in nodes] == [0, 0], logs[0][-3000:] + logs[1][-3000:]
+    assert (run_dir / "model.onnx").is_file() and (run_dir / "train_node1.log").is_file()
+    without_dir = subprocess.run(
+        [*command, *SMOKE], cwd=tmp_path, env=dict(os.environ, NODE_RANK="1"), capture_output=True, text=True
+    )
+    assert without_dir.returncode == 2 and "hydra.run.dir" in without_dir.stderr
+
+
 def test_torchrun_without_common_run_name_is_refused(tmp_path):
     env = dict(os.environ, WORLD_SIZE="2", RANK="0", TORCHELASTIC_RUN_ID="none", PROJECT_ROOT=str(tmp_path))
     proc = subprocess.run(

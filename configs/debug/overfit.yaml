@@ -1,8 +1,6 @@
 # @package _global_
-# python train.py debug=overfit: a model that cannot memorize a couple of batches has a bug.
-defaults:
-  - override /trainer: cpu
-
+# python train.py debug=overfit: a model that cannot memorize a couple of batches has a bug. On whatever
+# trainer is chosen (like debug=smoke, it sets keys rather than choosing a trainer config).
 trainer:
   max_epochs: 40
   overfit_batches: 2
