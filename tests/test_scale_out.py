@@ -58,6 +58,7 @@ def test_shards_are_disjoint_and_cover_the_epoch():
     assert [i for k in range(34) for d in drawn for i in d[k : k + 1]][:n] == list(single)
 
 
+@pytest.mark.slow
 def test_torchrun_two_nodes_train_one_run_in_one_dir(tmp_path):
     """Two `torchrun --nnodes=2` node processes (static rendezvous on 127.0.0.1, gloo) train one model
     with debug=smoke (which once lost its limits under trainer=ddp and trained a whole epoch)."""
@@ -107,6 +108,7 @@ def test_torchrun_two_nodes_train_one_run_in_one_dir(tmp_path):
     assert "onnx:" in logs[0] and "onnx:" not in logs[1]  # rank 0 alone exports
 
 
+@pytest.mark.slow
 def test_two_nodes_started_by_hand_for_lightnings_launcher_write_one_run(tmp_path):
     """NODE_RANK=0|1 MASTER_ADDR MASTER_PORT on each node, as Lightning documents; one hydra.run.dir."""
     port, run_dir = str(_free_port()), tmp_path / "run"
@@ -144,6 +146,7 @@ def test_torchrun_without_common_run_name_is_refused(tmp_path):
     assert proc.returncode == 2 and "--rdzv-id" in proc.stderr and "Traceback" not in proc.stderr
 
 
+@pytest.mark.slow
 def test_ddp_metrics_equal_single_process_on_an_uneven_split(smoke_run):
     """101 test digits on 2 ranks (50 + 51, batches of 16): no padding duplicates, no mean of means."""
     root, ref = smoke_run
@@ -156,6 +159,7 @@ def test_ddp_metrics_equal_single_process_on_an_uneven_split(smoke_run):
     assert two["loss"] == pytest.approx(one["loss"], rel=1e-6)
 
 
+@pytest.mark.slow
 def test_ddp_kill_and_resume_ends_like_an_uninterrupted_ddp_run(ddp_reference, tmp_path):
     full = ddp_reference
     assert (full / "train_ddp_process_1.log").is_file()  # Lightning's rank 1 ran, in the same dir
@@ -205,6 +209,7 @@ def _srun(tmp_path: Path, *overrides: str, env: dict[str, str]) -> list[subproce
     ]
 
 
+@pytest.mark.slow
 def test_slurm_requeue_under_srun_saves_requeues_and_resumes_in_the_same_dir(ddp_reference, tmp_path):
     """Two srun tasks (DDP through Lightning's SLURM environment) get SIGUSR1 mid-run, as sbatch
     --signal=USR1@90 sends it: both save hpc_ckpt_1.ckpt at the same step and rank 0 calls `scontrol
@@ -361,6 +366,7 @@ def test_every_task_has_a_search_space_over_keys_it_has(task):
         assert OmegaConf.select(cfg, key, default="MISSING") != "MISSING", key
 
 
+@pytest.mark.slow
 def test_a_sweep_of_ddp_runs_starts_each_jobs_own_ranks(tmp_path):
     """`-m` with trainer=ddp: Lightning's launcher restarts the command line it was given, which in a
     sweep is the whole sweep; each job's ranks must run that job, in its dir, one job after the other."""
