@@ -3,6 +3,7 @@ the export contract and loading from a checkpoint without the Trainer."""
 
 import inspect
 import json
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,6 +20,10 @@ from torchmetrics import MeanMetric
 from cvnets import __version__
 from cvnets.errors import ConfigError, CvnetsError
 from cvnets.models import Normalize, check_input_size
+
+# Evaluation values are logged after a torchmetrics compute(), which already gathered every rank's state,
+# so they are the same on all ranks: Lightning's advice to all-reduce them (sync_dist) does not apply.
+warnings.filterwarnings("ignore", message=r"It is recommended to use `self\.log\('(val|test)/")
 
 
 class NonFiniteLossError(CvnetsError):
