@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+import yaml
 from PIL import Image
 
 from benchmarks.common import (
@@ -45,7 +46,8 @@ from cvnets.tasks.flow import FlowTask, multiscale_loss
 
 METHODS = ("dis_fast", "dis_medium", "farneback")
 STEPS = 30
-SIZE = (96, 128)
+DATA = yaml.safe_load((REPO / "configs/data/flow_pairs.yaml").read_text())  # the default run's data
+SIZE = tuple(DATA["image_size"])
 
 
 def eval_method(tmp: Path, method: str, *overrides: str) -> dict:
@@ -145,7 +147,7 @@ def main(quick: bool = False) -> None:
     fns_cfg = ("model=flownet_s",)
     fns_task = _flownet_task(tmp)
     fns_speed = framework_throughput(fns_task, train, batch, STEPS, 0, tmp, precision="bf16-mixed")
-    pairs = round(40000 * fns_speed / fw)
+    pairs = round(DATA["train"]["size"] * fns_speed / fw)
     fns = timed_run("task=flow", "flownet_s", tmp, *fns_cfg, f"data.train.size={pairs}", *few)
 
     classical = {name: eval_method(tmp, name, *few) for name in METHODS}
@@ -173,7 +175,8 @@ def main(quick: bool = False) -> None:
     rows = [
         ("default `train.py task=flow` (PWC-Net-lite): wall time (train, test, export)",
          f"{pwc['wall']:.0f} s", "<= 1200 s"),
-        ("test EPE (procedural test split, 500 pairs 128x96)", f"{m['epe']:.3f} px", "<= 1.0, below DIS"),
+        (f"test EPE (procedural test split, {DATA['test']['size']} pairs {SIZE[1]}x{SIZE[0]})",
+         f"{m['epe']:.3f} px", "<= 1.0, below DIS"),
         metrics_row("PWC-Net-lite (default)", m),
         ("val EPE over time (s: px)", curve, ""),
         (f"`model=flownet_s`, same budget ({pairs} pairs): wall time / test EPE",
@@ -187,8 +190,8 @@ def main(quick: bool = False) -> None:
          f"{achieved} = {flops * fw / peak16:.1%} of bf16", ""),
         ("generator (one process) / training consumption (pairs/s)", f"{generator:.0f} / {fw:.0f}", ""),
         ("FlowNetS training speed (pairs/s, framework)", f"{fns_speed:.0f}", ""),
-        ("latency batch 1 (128x96): PyTorch eager / ONNX Runtime", f"{eager:.1f} ms / {onnx_ms:.1f} ms "
-         f"({eager / onnx_ms:.1f}x)", "ORT faster"),
+        (f"latency batch 1 ({SIZE[1]}x{SIZE[0]}): PyTorch eager / ONNX Runtime",
+         f"{eager:.1f} ms / {onnx_ms:.1f} ms ({eager / onnx_ms:.1f}x)", "ORT faster"),
     ]  # fmt: skip
     md = f"""## Optical flow (procedural layered pairs, PWC-Net-lite and FlowNetS)
 

@@ -1,7 +1,10 @@
 # FlyingChairs-style procedural pairs (cvnets.data.synthetic.flow): textured layers, each with its own
 # affine motion, exact flow and occlusion. Pair i of a split is fixed by (seed, split, i).
 _target_: cvnets.data.DataModule
-image_size: [96, 128]  # (H, W)
+# (H, W). Large enough that the motions (up to 15% of the width, a tail to 30%: 34 / 67 px) cover real
+# ones: trained at 96x128 (motions <= 19 px) the model failed on a real pair with 30-60 px motions, at
+# this size it beats Farneback there (docs/BENCHMARKS.md, optical flow).
+image_size: [160, 224]
 batch_size: 8
 num_workers: auto      # loader processes; auto: none on <= 2 cores, else cores - 2 (max 8)
 mean: [0.45, 0.45, 0.45]
@@ -26,21 +29,21 @@ flow:  # cvnets.data.synthetic.flow.FlowConfig
 train:
   _target_: cvnets.data.flow.ProceduralFlowDataset
   split: train
-  size: 40000
+  size: 14000  # about 18 minutes on 2 cores at this size (the <= 20 minute default run)
   seed: ${seed}
   image_size: ${data.image_size}
   flow: ${data.flow}
 val:
   _target_: cvnets.data.flow.ProceduralFlowDataset
   split: val
-  size: 200
+  size: 100
   seed: ${seed}
   image_size: ${data.image_size}
   flow: ${data.flow}
 test:
   _target_: cvnets.data.flow.ProceduralFlowDataset
   split: test
-  size: 500
+  size: 200
   seed: ${seed}
   image_size: ${data.image_size}
   flow: ${data.flow}
