@@ -1,9 +1,11 @@
 """What a run on several processes needs beyond Lightning's strategies: one run dir that every process
-of a launch names alike, a DDP strategy that fails instead of hanging, and data split exactly by rank.
+of a launch names alike, a DDP strategy that fails instead of hanging, data split exactly by rank, the
+checkpoint a requeued job resumes from, and sweep jobs that start their own DDP ranks.
 
-Launchers: Lightning's own (`trainer.devices=N`: it starts the other ranks with this run's dir), torchrun
-(every process composes its own config, so the dir comes from the rendezvous id) and SLURM (`srun`: from
-the job id, which a requeued job keeps, so it resumes in the same dir).
+Launchers: Lightning's own (`trainer.devices=N`: it starts the other ranks with this run's dir; nodes
+started by hand with NODE_RANK need a common hydra.run.dir), torchrun (every process composes its own
+config, so the dir comes from the rendezvous id) and SLURM (`srun`: from the job id, which a requeued job
+keeps, so it resumes in the same dir).
 """
 
 import logging
