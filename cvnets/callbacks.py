@@ -118,14 +118,14 @@ class SignalsBetweenSteps(L.Callback):
     def on_train_batch_end(self, trainer: L.Trainer, *args: Any) -> None:
         if not self._handlers:
             return
-        flags = torch.tensor([int(s in self._pending) for s in self.SIGNALS])
-        if trainer.world_size > 1 and torch.distributed.is_initialized():
-            flags = flags.to(trainer.strategy.root_device)
+        received = set(self._pending)
+        if trainer.world_size > 1 and torch.distributed.is_initialized():  # what any rank received
+            flags = torch.tensor([s in received for s in self.SIGNALS], device=trainer.strategy.root_device)
             torch.distributed.all_reduce(flags, op=torch.distributed.ReduceOp.MAX)
-        for sig, flag in zip(self.SIGNALS, flags.tolist(), strict=True):
-            if flag and sig in self._handlers:
-                self._pending.discard(sig)
-                self._handlers[sig](sig, None)
+            received = {s for s, flag in zip(self.SIGNALS, flags.tolist(), strict=True) if flag}
+        for sig in received & self._handlers.keys():
+            self._pending.discard(sig)
+            self._handlers[sig](sig, None)
 
     def on_train_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         for sig, handler in self._handlers.items():  # restore Lightning's until it restores its own

@@ -49,11 +49,11 @@ def collect(sweep_dir: Path) -> tuple[list[dict[str, Any]], list[str], str]:
             row[key] = _value(value)
             if key not in swept:
                 swept.append(key)
-        objective = run / OBJECTIVE_FILE
+        objective = run / OBJECTIVE_FILE  # written once fit has ended
         if objective.is_file():
             found = json.loads(objective.read_text())
             row[found["metric"]], mode = found["value"], found["mode"]
-        row["status"] = "finished" if (run / "checkpoints" / "last.ckpt").is_file() else "failed"
+        row["status"] = "finished" if objective.is_file() else "failed"
         metrics = run / "metrics.json"
         if metrics.is_file():
             row.update({f"test/{k}": v for k, v in json.loads(metrics.read_text()).items()})

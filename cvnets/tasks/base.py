@@ -142,7 +142,8 @@ class VisionTask(L.LightningModule):
     def log_loss(self, stage: str, value: torch.Tensor, batch_size: int, name: str = "loss") -> None:
         """Log a loss as `<stage>/<name>`: per step and per epoch in training; in evaluation the mean over
         all samples of all ranks (a MeanMetric weighted by batch size), exact under DDP however the split
-        divides between ranks, where Lightning's reduction would average the ranks' means."""
+        divides between ranks. Not Lightning's `sync_dist`: it averages the ranks' sample counts in their
+        integer dtype, so with 50 + 51 samples it divides by 50, not 50.5 (measured: 2.218 for 2.196)."""
         if stage == "train":
             self.log(
                 f"train/{name}",
@@ -194,7 +195,7 @@ class VisionTask(L.LightningModule):
         path = self.trainer.ckpt_path
         if not path:
             return
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        ckpt = torch.load(path, map_location="cpu", weights_only=True, mmap=True)  # reads one number
         planned = next(iter(ckpt.get("lr_schedulers") or []), {}).get("total_steps")
         if planned is not None and planned != total_steps:
             raise ConfigError(
