@@ -220,7 +220,8 @@ def test_yolo_reader_and_its_errors(tmp_path):
     "model",
     [
         {"_target_": "cvnets.models.yolo.YOLO", "width": 0.125},
-        {"_target_": "cvnets.models.yolov1.YOLOv1", "width": 8, "input_size": 64},
+        {"_target_": "cvnets.models.yolov1.YOLOv1", "width": 8},
+        {"_target_": "cvnets.models.yolov1.YOLOv1", "width": 8, "input_size": 64, "head": "fc"},
     ],
 )
 def test_onnx_detections_match_pytorch_at_two_batch_sizes(tmp_path, model):
@@ -250,28 +251,35 @@ def test_onnx_detections_match_pytorch_at_two_batch_sizes(tmp_path, model):
     assert len(found & {tuple(np.round(d, 3)) for d in ref.reshape(-1, 6).numpy()}) > 0.9 * len(found)
 
 
-def test_model_scales_and_yolov1_loss_is_the_papers():
+@pytest.mark.parametrize("head, grid", [("fc", 2), ("conv", 4)])  # conv: the stride-16 map of 64 px
+def test_model_scales_and_yolov1_loss_is_the_papers(head, grid):
     small, nano = YOLO(3, 2, width=0.5), YOLO(3, 2, width=0.25)
     assert sum(p.numel() for p in small.parameters()) > 3 * sum(p.numel() for p in nano.parameters())
-    v1 = YOLOv1(3, 2, grid=2, boxes=1, width=8, input_size=64)
+    v1 = YOLOv1(3, 2, grid=2, boxes=1, width=8, input_size=64, head=head)
     out = v1(torch.zeros(1, 3, 64, 64))
+    assert out[0].shape == (1, grid, grid, 1, 5)
+    side = 64 / grid * 0.8  # a box at the image corner: its centre 0.4 of a cell from cell (0, 0)'s corner
     target = [
         {
-            "boxes": torch.tensor([[0.0, 0, 32, 32]]),
+            "boxes": torch.tensor([[0.0, 0, side, side]]),
             "labels": torch.tensor([1]),
             "crowd": torch.tensor([False]),
         }
     ]
     _, parts = v1.loss(out, target)
     boxes, probs, _ = out
-    p = boxes[0, 0, 0, 0]  # the only predictor of cell (0, 0): centre at (0.5, 0.5) of it, sqrt w = sqrt 0.5
-    coord = ((p[:4] - torch.tensor([0.5, 0.5, 0.5**0.5, 0.5**0.5])) ** 2).sum()
+    p = boxes[0, 0, 0, 0]  # the only predictor of cell (0, 0)
+    root = (side / 64) ** 0.5
+    coord = ((p[:4] - torch.tensor([0.4, 0.4, root, root])) ** 2).sum()
     assert float(parts["coord"]) == pytest.approx(5 * float(coord), rel=1e-5)
     noobj = (boxes[0, ..., 4] ** 2).sum() - p[4] ** 2
     assert float(parts["noobj"]) == pytest.approx(0.5 * float(noobj), rel=1e-5)
     assert float(parts["class"]) == pytest.approx(
         float(((probs[0, 0, 0] - torch.tensor([0.0, 1.0])) ** 2).sum()), rel=1e-5
     )
+    decoded, _ = v1.decode(out)  # cell (0, 0)'s first box: its centre x of a cell from the corner
+    cx = float(p[0]) / grid * 64
+    assert float(decoded[0, 0, 0] + decoded[0, 0, 2]) / 2 == pytest.approx(cx, rel=1e-5)
 
 
 @pytest.fixture(scope="module")
