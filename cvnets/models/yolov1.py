@@ -72,10 +72,8 @@ class YOLOv1(nn.Module):
         with the input size (H, W) carried as the third tensor for decoding."""
         n = x.shape[0]
         out = self.head(self.features(x)).float()  # fp32 boxes
-        if self.head_kind == "fc":
-            out = out.view(n, self.s, self.s, -1)
-        else:  # (N, 5B + C, H/16, W/16): the grid is the feature map
-            out = out.permute(0, 2, 3, 1)
+        # fc: (N, S * S * (5B + C)); conv: (N, 5B + C, H/16, W/16), the grid is the feature map
+        out = out.view(n, self.s, self.s, -1) if self.head_kind == "fc" else out.permute(0, 2, 3, 1)
         sy, sx = out.shape[1], out.shape[2]
         boxes = out[..., : 5 * self.b].sigmoid().reshape(n, sy, sx, self.b, 5)
         probs = out[..., 5 * self.b :].softmax(-1)
