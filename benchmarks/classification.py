@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F
+from omegaconf import OmegaConf
 from torch.utils.data import TensorDataset
 
 from benchmarks import real_digits
@@ -65,7 +66,7 @@ WORKERS = auto_workers()  # the default config's loader processes on this machin
 
 def make_task() -> ClassificationTask:
     return ClassificationTask(
-        model={"_target_": "cvnets.models.lenet.LeNet"},
+        model=OmegaConf.to_container(OmegaConf.load(REPO / "configs" / "model" / "lenet.yaml")),
         optimizer={"_target_": "torch.optim.AdamW", "lr": 0.004, "weight_decay": 1e-4},
         scheduler={"_target_": "torch.optim.lr_scheduler.OneCycleLR", "max_lr": 0.004, "interval": "step"},
         class_names=[str(i) for i in range(10)],
