@@ -17,7 +17,7 @@ from cvnets.data.detection import DetectionFolderDataset, ShapeBoxesDataset, col
 from cvnets.data.formats.boxes import read_coco, write_yolo
 from cvnets.data.synthetic.config import SceneConfig
 from cvnets.data.synthetic.scenes import ObjectSpec, compose
-from cvnets.errors import DataError
+from cvnets.errors import ConfigError, DataError
 from cvnets.export import export_onnx
 from cvnets.models.yolo import YOLO, task_aligned_assign
 from cvnets.models.yolov1 import YOLOv1
@@ -380,6 +380,37 @@ def test_yolo_writer_round_trip_and_split_fallback(tmp_path):
     for i in range(6):
         assert read[i][1]["boxes"] == pytest.approx(ds[i][1]["boxes"], abs=1e-3)
         assert torch.equal(read[i][1]["labels"], ds[i][1]["labels"])
+
+
+def test_mosaic_tiles_four_photos_with_every_box_on_its_object(tmp_path):
+    """Photos of different sizes, one white object each: a mosaic holds four whole boxes, each on white."""
+    sizes = ((48, 80), (64, 40), (30, 30), (50, 70))
+    _write_coco(tmp_path / "train", [], images=sizes)
+    ann = json.loads((tmp_path / "train/annotations.json").read_text())
+    for k, (h, w) in enumerate(sizes, 1):
+        image = np.zeros((h, w, 3), np.uint8)
+        image[h // 4 : 3 * h // 4, w // 3 : w - 4] = 255
+        Image.fromarray(image).save(tmp_path / "train" / "images" / f"{k}.png")
+        box = [w // 3, h // 4, w - 4 - w // 3, 3 * h // 4 - h // 4]
+        ann["annotations"].append({"id": k, "image_id": k, "category_id": 1, "iscrowd": 0, "bbox": box})
+    (tmp_path / "train/annotations.json").write_text(json.dumps(ann))
+    ds = DetectionFolderDataset(str(tmp_path), "train", image_size=64, mosaic=1.0)
+    for seed in range(5):
+        torch.manual_seed(seed)
+        x, target = ds[seed % 4]
+        assert x.shape == (3, 64, 64) and len(target["boxes"]) == 4
+        white = x.mean(0) > 0.75
+        covered = torch.zeros_like(white)
+        for box in target["boxes"].tolist():
+            x1, y1, x2, y2 = (round(v) for v in box)
+            top, left = max(y1 - 2, 0), max(x1 - 2, 0)
+            ys, xs = white[top : y2 + 2, left : x2 + 2].nonzero().unbind(1)
+            found = [left + xs.min(), top + ys.min(), left + xs.max() + 1, top + ys.max() + 1]
+            assert box == pytest.approx([float(v) for v in found], abs=2)  # the box fits its object
+            covered[top : y2 + 2, left : x2 + 2] = True
+        assert not (white & ~covered).any()  # and every object has its box
+    with pytest.raises(ConfigError, match=r"data\.mosaic"):
+        DetectionFolderDataset(str(tmp_path), "train", image_size=64, mosaic=1.5)
 
 
 def test_augmentation_keeps_boxes_on_their_objects(tmp_path):

@@ -8,6 +8,7 @@ image_size: 256
 channels: 3
 augment: true  # box-aware flips, scale/translation and colour jitter on the training split
 repeat: 10     # passes over the training photos per epoch (each augmented afresh): ~80 passes in all
+mosaic: 0.0    # share of training samples tiled from four photos (YOLOv4's mosaic), then augmented
 batch_size: 16
 num_workers: auto
 mean: [0.5]  # one value serves every channel (data.channels=1 for gray)
@@ -21,6 +22,7 @@ train:
   channels: ${data.channels}
   augment: ${data.augment}
   repeat: ${data.repeat}
+  mosaic: ${data.mosaic}
 val:
   _target_: cvnets.data.detection.DetectionFolderDataset
   root: ${data.root}

@@ -19,7 +19,7 @@ from cvnets.data.formats.boxes import BoxedImage, read_coco, read_yolo, write_co
 from cvnets.data.formats.images import in_split
 from cvnets.data.synthetic.scenes import CLASS_NAMES, SceneConfig, scene_sample
 from cvnets.errors import ConfigError, DataError
-from cvnets.runtime.images import letterbox, read_image
+from cvnets.runtime.images import LETTERBOX_FILL, letterbox, read_image
 
 SHAPE_CLASSES = list(CLASS_NAMES[1:])  # detection has no background class
 LAYOUTS = ("coco", "yolo")
@@ -113,7 +113,10 @@ class DetectionFolderDataset(Dataset):
     `repeat` (training only): passes over the photos per epoch, each augmented afresh, so a few hundred
     photos make an epoch long enough to validate once per epoch. `augment` (training only): box-aware
     flips, scale and translation jitter and colour jitter (torchvision transforms v2 on
-    `tv_tensors.BoundingBoxes`; boxes are clipped, and dropped when they leave the picture).
+    `tv_tensors.BoundingBoxes`; boxes are clipped, and dropped when they leave the picture). `mosaic`
+    (training only): the share of training samples that are four photos tiled around a random point
+    (YOLOv4's mosaic, Bochkovskiy et al. 2020), each letterboxed whole into its tile, so every box stays
+    whole: more objects per image, at smaller scales, in other contexts; augmented like any sample.
     """
 
     def __init__(
@@ -126,9 +129,12 @@ class DetectionFolderDataset(Dataset):
         augment: bool = False,
         repeat: int = 1,
         class_names: Sequence[str] | None = None,
+        mosaic: float = 0.0,
     ) -> None:
         if not isinstance(repeat, int) or repeat < 1:
             raise ConfigError(f"data.repeat must be a positive integer, got {repeat!r}")
+        if not 0 <= mosaic <= 1:
+            raise ConfigError(f"data.mosaic is a share of the training samples in [0, 1], got {mosaic!r}")
         if layout not in LAYOUTS:
             raise ConfigError(f"data.layout must be one of {LAYOUTS}, got {layout!r}")
         if channels not in (1, 3):
@@ -157,20 +163,46 @@ class DetectionFolderDataset(Dataset):
         self.channels, self.image_size = channels, _square(image_size)
         self.transform = _augmentation() if augment and split == "train" else None
         self.repeat = repeat if split == "train" else 1
+        self.mosaic = mosaic if split == "train" else 0.0
 
     def __len__(self) -> int:
         return len(self.records) * self.repeat
 
+    def _letterboxed(self, r: BoxedImage, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, tuple]:
+        array, params = letterbox(read_image(r.path), self.channels, size)
+        scale, pad_x, pad_y = params
+        return array, r.boxes * scale + np.array([pad_x, pad_y, pad_x, pad_y], np.float32), params
+
     def __getitem__(self, i: int) -> tuple[torch.Tensor, dict]:
         r = self.records[i % len(self.records)]
-        image = read_image(r.path)
-        array, params = letterbox(image, self.channels, self.image_size)
-        scale, pad_x, pad_y = params
-        boxes = r.boxes * scale + np.array([pad_x, pad_y, pad_x, pad_y], np.float32)
-        x, target = torch.from_numpy(array), _target(boxes, r.labels, r.crowd, params, (r.height, r.width))
+        # torch's generator, like the augmentation: seeded per training step (SeedEveryStep) and per worker
+        if self.mosaic and float(torch.rand(())) < self.mosaic:
+            x, target = self._mosaic(r)
+        else:
+            array, boxes, params = self._letterboxed(r, self.image_size)
+            x = torch.from_numpy(array)
+            target = _target(boxes, r.labels, r.crowd, params, (r.height, r.width))
         if self.transform is not None:
             x, target = self.transform(x, target)
         return x, target
+
+    def _mosaic(self, first: BoxedImage) -> tuple[torch.Tensor, dict]:
+        """`first` and three random photos, tiled around a point in the middle half of the picture."""
+        h, w = self.image_size
+        cy, cx = (int(n * (0.25 + 0.5 * float(torch.rand(())))) for n in (h, w))
+        picks = [first] + [self.records[k] for k in torch.randint(len(self.records), (3,)).tolist()]
+        canvas = np.full((self.channels, h, w), LETTERBOX_FILL, np.float32)
+        boxes, labels, crowd = [], [], []
+        tiles = [(0, 0, cy, cx), (0, cx, cy, w), (cy, 0, h, cx), (cy, cx, h, w)]  # y0, x0, y1, x1
+        for r, (y0, x0, y1, x1) in zip(picks, tiles, strict=True):
+            canvas[:, y0:y1, x0:x1], tile_boxes, _ = self._letterboxed(r, (y1 - y0, x1 - x0))
+            boxes.append(tile_boxes + np.array([x0, y0, x0, y0], np.float32))
+            labels.append(r.labels)
+            crowd.append(r.crowd)
+        # a mosaic maps back to no single file: identity letterbox, the picture's own size
+        return torch.from_numpy(canvas), _target(
+            np.concatenate(boxes), np.concatenate(labels), np.concatenate(crowd), orig=(h, w)
+        )
 
     collate_fn = staticmethod(collate)
 
