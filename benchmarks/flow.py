@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-import yaml
+from omegaconf import OmegaConf
 from PIL import Image
 
 from benchmarks.common import (
@@ -46,7 +46,7 @@ from cvnets.tasks.flow import FlowTask, multiscale_loss
 
 METHODS = ("dis_fast", "dis_medium", "farneback")
 STEPS = 30
-DATA = yaml.safe_load((REPO / "configs/data/flow_pairs.yaml").read_text())  # the default run's data
+DATA = OmegaConf.load(REPO / "configs/data/flow_pairs.yaml")  # the default run's data
 SIZE = tuple(DATA["image_size"])
 
 

@@ -52,13 +52,13 @@ class YOLOv1(nn.Module):
         for c_out in chans:  # stride-2 stages: /32 (fc) or /16 (conv: one cell per feature)
             layers += [Conv(c_in, c_out, 3, 2), Conv(c_out, c_out, 3)]
             c_in = c_out
-        self.stride = 2 ** len(chans)
-        self.strides, self.size_multiple = (self.stride,), self.stride
+        stride = 2 ** len(chans)
+        self.strides = (stride,)  # export metadata
         if head == "fc":
             h, w = (input_size, input_size) if isinstance(input_size, int) else input_size
             self.features = nn.Sequential(*layers, nn.Flatten())
             self.head = nn.Sequential(
-                nn.Linear(c_in * (h // self.stride) * (w // self.stride), 512),
+                nn.Linear(c_in * (h // stride) * (w // stride), 512),
                 nn.LeakyReLU(0.1, inplace=True),
                 nn.Dropout(dropout),
                 nn.Linear(512, grid * grid * out),
@@ -124,7 +124,8 @@ class YOLOv1(nn.Module):
             iou = torch.zeros(n, sy, sx, b, device=boxes.device)
             if obj.any():
                 p, g = pred_xyxy[obj], gt_xyxy[obj]  # (K, B, 4), (K, 4)
-                iou[obj] = torch.stack([box_iou(p[k], g[k : k + 1])[:, 0] for k in range(len(g))])
+                k = torch.arange(len(g), device=g.device)  # each object against its own cell's B boxes
+                iou[obj] = box_iou(p.reshape(-1, 4), g).view(len(g), b, len(g))[k, :, k]
             responsible = F.one_hot(iou.argmax(-1), b).bool() & obj[..., None]
         r = boxes[responsible]  # (P, 5)
         coord = ((r[:, :4] - target[obj]) ** 2).sum()  # one responsible predictor per object cell
