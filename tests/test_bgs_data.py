@@ -43,13 +43,23 @@ def test_category_settings_show(clips):
     by = {c.category: c for c in clips}
     thermal = np.stack(by["thermal"].frames).astype(int)
     assert np.abs(thermal[..., 0] - thermal[..., 1]).mean() < 2  # one channel, replicated (JPEG noise)
-    night = np.stack(by["nightVideos"].frames).mean()
-    assert night < np.stack(by["baseline"].frames).mean()
+    brightness = {c.category: np.median(np.stack(c.frames)) for c in clips}
+    night = brightness.pop("nightVideos")
+    assert night < 0.8 * np.mean(list(brightness.values()))  # darker than the day scenes
     assert any((g == SHADOW).any() for g in by["shadow"].groundtruth)
     assert all(not (g == SHADOW).any() for g in by["baseline"].groundtruth)
     # there is motion to score in the temporal ROI of most clips at this tiny size
     scored = [any((g == MOTION).any() for g in c.groundtruth[SMALL.warmup :]) for c in clips]
     assert sum(scored) >= 7
+
+
+def test_every_clip_has_activity_in_its_temporal_roi():
+    # CDnet's temporal ROIs hold activity; a clip whose objects only arrive at the end (or creep in at the
+    # border) would be scored on noise alone. The first object enters as the ROI begins, in full view soon.
+    cfg = VideoConfig(size=(128, 128), frames=48, warmup=16)
+    for i in range(len(CATEGORIES)):
+        gt = np.stack(render_clip(cfg, 1, "test", i).groundtruth[cfg.warmup :])
+        assert (gt == MOTION).any((1, 2)).mean() >= 0.7, CATEGORIES[i]
 
 
 def test_training_items_and_collate():

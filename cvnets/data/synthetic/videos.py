@@ -10,6 +10,9 @@ and streetLight videos): an object that has moved since the clip began stays mot
 still, for as long as it is in view; an object standing still from the first frame (a parked car) is
 background (0) until its first move, and the place it leaves is background.
 
+The temporal ROI holds activity, as CDnet's are chosen to: the first object enters as the ROI begins and
+is in full view by the middle of it (the others come and go at random), so no clip is scored on noise.
+
 What every clip has, because real surveillance video has it: sensor noise, JPEG compression, a slow
 drift of the light, objects from a few pixels to half the frame, some camouflaged against the background,
 faint shadows (labelled 0: they are not motion), and optionally a region of interest with a flickering
@@ -33,13 +36,11 @@ frame), so any frame can be re-rendered alone.
 """
 
 import dataclasses
-import io
 import math
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
-from PIL import Image
 
 from cvnets.data.formats.cdnet import MOTION, OUTSIDE_ROI, SHADOW, UNKNOWN
 from cvnets.data.synthetic import SPLITS
@@ -187,11 +188,11 @@ def border_band(motion: np.ndarray, width: int) -> np.ndarray:
 
 def jpeg(frame: np.ndarray, quality: int) -> np.ndarray:
     """`frame` (uint8 RGB) after a JPEG round trip, as a camera or a CDnet folder delivers it."""
-    buf = io.BytesIO()
-    Image.fromarray(frame).save(buf, "JPEG", quality=int(quality))
-    buf.seek(0)
-    with Image.open(buf) as im:
-        return np.asarray(im.convert("RGB"))
+    bgr = cv2.cvtColor(frame, cv2.COLOR_RGB2BGR)
+    ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise RuntimeError("OpenCV could not JPEG-encode a frame")
+    return cv2.cvtColor(cv2.imdecode(buf, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
 
 
 def _glow(size: tuple[int, int], cx: float, cy: float, sx: float, sy: float, angle: float) -> np.ndarray:
@@ -287,6 +288,10 @@ def _plan(cfg: VideoConfig, rng: np.random.Generator, category: str) -> _Plan:
         # Objects enter after the first half of the warm-up, so the empty background (the median of the
         # warm-up frames) can see the scene without them; only parked objects are there from the start.
         start = int(rng.integers(cfg.warmup // 2, max(cfg.warmup // 2 + 1, frames - 8)))
+        if k == 0:  # CDnet's temporal ROIs hold activity: the first object enters as the ROI begins,
+            # fast enough to be in full view (2 radii + margin) within the first half of the ROI
+            start = int(rng.integers(cfg.warmup // 2, cfg.warmup + 1))
+            speed = max(speed, (2 * spec.radius + 2) / max(1.0, (frames - cfg.warmup) / 2))
         if category == "intermittentObjectMotion" and not parked:  # arrives once the empty bg is learnt
             start = int(rng.integers(cfg.warmup // 2 + 1, cfg.warmup + 9))
         parked_until = int(rng.integers(cfg.warmup, frames)) if parked else None
