@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 import torch
+from omegaconf import OmegaConf
 
 from benchmarks.common import (
     REPO,
@@ -153,7 +154,8 @@ def main() -> None:
     stream = stream_fps(onnx_path, pets) if pets.is_dir() else None
 
     task = BackgroundSubtractionTask.from_checkpoint(run_dir / "checkpoints" / "best.ckpt")
-    train = ProceduralVideosDataset(400, "train", 0, 128, samples_per_clip=8)
+    per_clip = OmegaConf.load(REPO / "configs" / "data" / "videos.yaml").samples_per_clip
+    train = ProceduralVideosDataset(400, "train", 0, 128, samples_per_clip=per_clip)
     batch = 8
     best = run_dir / "checkpoints" / "best.ckpt"
     plain = throughput(BackgroundSubtractionTask.from_checkpoint(best), train, batch, False, tmp)

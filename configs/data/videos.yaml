@@ -2,12 +2,12 @@
 # category per clip in turn; clip i of a split is fixed by (seed, split, i), and splits have different scenes.
 _target_: cvnets.data.DataModule
 image_size: 128
-batch_size: 8        # clips per training batch; each gives data.samples_per_clip frames (64 frames)
+batch_size: 8        # clips per training batch; each gives data.samples_per_clip frames (96 frames)
 num_workers: auto    # loader processes; auto: none on <= 2 cores, else cores - 2 (max 8)
 mean: [0.45, 0.45, 0.45]
 std: [0.25, 0.25, 0.25]
-samples_per_clip: 8  # training frames drawn from each clip's temporal ROI (they share its rendering;
-                     # quality follows the number of clips seen more than frames: 8 x 8 beat 4 x 16)
+samples_per_clip: 12 # training frames drawn from each clip's temporal ROI (they share its rendering, which
+                     # costs more than training on them: 12 took 6% more time than 8 for 50% more frames)
 video:  # cvnets.data.synthetic.videos.VideoConfig
   frames: 48         # per clip
   warmup: 16         # frames before the temporal ROI: the background model's start-up
@@ -22,7 +22,7 @@ video:  # cvnets.data.synthetic.videos.VideoConfig
 train:
   _target_: cvnets.data.bgs.ProceduralVideosDataset
   split: train
-  size: 9400         # clips
+  size: 6000         # clips
   seed: ${seed}
   image_size: ${data.image_size}
   samples_per_clip: ${data.samples_per_clip}

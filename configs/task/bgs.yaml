@@ -10,7 +10,7 @@ headline: f_measure   # CDnet's overall F (per video -> per category -> mean); s
 headline_mode: max
 
 trainer:
-  max_epochs: 1           # one pass over 9400 procedural clips (more scenes beat repeating fewer)
+  max_epochs: 1           # one pass over 6000 procedural clips (more scenes beat repeating fewer)
   val_check_interval: 0.25  # validate (and keep the best checkpoint) four times during the pass
   precision: bf16-mixed  # autocast: faster on CPUs with bf16 support and on recent GPUs; export stays fp32
 
