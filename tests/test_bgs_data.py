@@ -3,12 +3,15 @@
 import numpy as np
 import pytest
 import torch
+from torch import nn
 
 from cvnets.data.bgs import CDnetDataset, ProceduralVideosDataset, collate
 from cvnets.data.synthetic.videos import CATEGORIES, MOTION, OUTSIDE_ROI, SHADOW, VideoConfig, render_clip
 from cvnets.errors import ConfigError
+from cvnets.models import Normalize
 from cvnets.runtime.background import EMPTY_FRAMES, BackgroundModel
 from cvnets.runtime.video import read_frames
+from cvnets.tasks.bgs import StackedInputs
 
 SMALL = VideoConfig(size=(64, 80), frames=20, warmup=6)
 LABELS = {0, 50, 85, 170, 255}
@@ -131,3 +134,18 @@ def test_background_model_rule():
     assert r.mean() * 255 == pytest.approx(100 + 2.0 * 10, abs=0.01)  # 2 levels per frame towards it
     with pytest.raises(ValueError, match="size changed"):
         model.step(np.zeros((5, 4, 3), np.uint8))
+
+
+def test_network_input_cues_tell_a_shadow_from_an_object():
+    """The colour-distortion channels are ~0 where the frame only darkens the background (a shadow) and
+    large where an object of another colour covers it; the plain difference channels are large for both."""
+    stacked = StackedInputs(Normalize([0.5] * 3, [0.25] * 3), nn.Identity(), True, True)
+    assert StackedInputs.channels(3, True, True) == 13
+    bg = torch.tensor([0.6, 0.4, 0.2]).view(1, 3, 1, 1).expand(1, 3, 2, 2).clone()
+    frame = bg.clone()
+    frame[..., 0, :] *= 0.4  # top row: a hard shadow
+    frame[..., 1, :] = torch.tensor([0.2, 0.3, 0.5]).view(3, 1)  # bottom row: a bluish object
+    x = stacked(frame, bg, bg)
+    difference, distortion = x[0, 9], x[0, 11]
+    assert (difference > 0.5).all()
+    assert distortion[0].abs().max() < 1e-2 and (distortion[1] > 0.5).all()

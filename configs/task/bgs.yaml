@@ -20,6 +20,7 @@ module:
   threshold: 0.5       # foreground where the probability is at least this
   jaccard_weight: 1.0  # relaxed Jaccard term beside the BCE (Tezcan et al.)
   difference_channels: true  # add max |frame - background| channels (the classical cue) to the 9 inputs
+  distortion_channels: true  # add |frame - a * background| channels, a the best brightness ratio (shadows)
   pos_weight: 1.0      # BCE weight of motion pixels (> 1 trades precision for recall)
   channels_last: true
   optimizer:

@@ -30,21 +30,31 @@ class StackedInputs(nn.Module):
 
     With `differences`, two more channels: the largest absolute difference over the colour channels of
     the frame from each background (x4, so a 64-level difference is about 1), the cue every classical
-    method thresholds, given to the network directly rather than learnt.
+    method thresholds, given to the network directly rather than learnt. With `distortion`, two more: the
+    colour distortion from each background, |frame - a * background| with the brightness ratio `a` that
+    fits best (Horprasert et al. 1999), the cue classical shadow detectors use: near zero where a shadow or
+    a change of light only scales the background, large where an object's colour differs. Multiplicative
+    relations like this one are hard for a small network to learn from the raw images.
     """
 
-    def __init__(self, normalize: nn.Module, net: nn.Module, differences: bool = True) -> None:
+    def __init__(
+        self, normalize: nn.Module, net: nn.Module, differences: bool = True, distortion: bool = True
+    ) -> None:
         super().__init__()
-        self.normalize, self.net, self.differences = normalize, net, differences
+        self.normalize, self.net, self.differences, self.distortion = normalize, net, differences, distortion
 
     @staticmethod
-    def channels(image_channels: int, differences: bool) -> int:
-        return 3 * image_channels + (2 if differences else 0)
+    def channels(image_channels: int, differences: bool, distortion: bool) -> int:
+        return 3 * image_channels + (2 if differences else 0) + (2 if distortion else 0)
 
     def forward(self, frame: torch.Tensor, empty: torch.Tensor, recent: torch.Tensor) -> torch.Tensor:
         parts = [self.normalize(frame), self.normalize(empty), self.normalize(recent)]
         if self.differences:
             parts += [4 * (frame - bg).abs().amax(1, keepdim=True) for bg in (empty, recent)]
+        if self.distortion:
+            for bg in (empty, recent):  # a: least-squares brightness ratio, kept finite on black pixels
+                ratio = (frame * bg).sum(1, keepdim=True) / ((bg * bg).sum(1, keepdim=True) + 1e-3)
+                parts.append(4 * (frame - ratio.clamp(0, 2) * bg).abs().amax(1, keepdim=True))
         return self.net(torch.cat(parts, 1))
 
 
@@ -93,9 +103,11 @@ class BackgroundSubtractionTask(VisionTask):
         jaccard_weight: float = 1.0,
         pos_weight: float = 1.0,
         difference_channels: bool = True,
+        distortion_channels: bool = True,
         **kwargs: Any,
     ) -> None:
         self._differences = difference_channels  # read by build_network, which the base __init__ calls
+        self._distortion = distortion_channels
         super().__init__(*args, **kwargs)
         if not 0 < threshold < 1:
             raise ConfigError(f"module.threshold must be in (0, 1), got {threshold}")
@@ -111,9 +123,9 @@ class BackgroundSubtractionTask(VisionTask):
 
     def build_network(self, model: dict, in_channels: int, mean: list[float], std: list[float]) -> nn.Module:
         # Any frame size: `forward` pads to the network's size multiple and crops the logits back.
-        channels = StackedInputs.channels(in_channels, self._differences)
+        channels = StackedInputs.channels(in_channels, self._differences, self._distortion)
         net = self.instantiate_model(model, check_size=False, in_channels=channels, num_classes=1)
-        return StackedInputs(Normalize(mean, std), net, self._differences)
+        return StackedInputs(Normalize(mean, std), net, self._differences, self._distortion)
 
     @property
     def size_multiple(self) -> int:
