@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 from cvnets.data.bgs import CDnetDataset, ProceduralVideosDataset, collate
@@ -11,7 +12,7 @@ from cvnets.errors import ConfigError
 from cvnets.models import Normalize
 from cvnets.runtime.background import EMPTY_FRAMES, BackgroundModel
 from cvnets.runtime.video import read_frames
-from cvnets.tasks.bgs import StackedInputs
+from cvnets.tasks.bgs import StackedInputs, box_max
 
 SMALL = VideoConfig(size=(64, 80), frames=20, warmup=6)
 LABELS = {0, 50, 85, 170, 255}
@@ -139,8 +140,8 @@ def test_background_model_rule():
 def test_network_input_cues_tell_a_shadow_from_an_object():
     """The colour-distortion channels are ~0 where the frame only darkens the background (a shadow) and
     large where an object of another colour covers it; the plain difference channels are large for both."""
-    stacked = StackedInputs(Normalize([0.5] * 3, [0.25] * 3), nn.Identity(), True, True)
-    assert StackedInputs.channels(3, True, True) == 13
+    stacked = StackedInputs(Normalize([0.5] * 3, [0.25] * 3), nn.Identity(), True, True, 0)
+    assert StackedInputs.channels(3, True, True, 0) == 13
     bg = torch.tensor([0.6, 0.4, 0.2]).view(1, 3, 1, 1).expand(1, 3, 2, 2).clone()
     frame = bg.clone()
     frame[..., 0, :] *= 0.4  # top row: a hard shadow
@@ -149,3 +150,17 @@ def test_network_input_cues_tell_a_shadow_from_an_object():
     difference, distortion = x[0, 9], x[0, 11]
     assert (difference > 0.5).all()
     assert distortion[0].abs().max() < 1e-2 and (distortion[1] > 0.5).all()
+
+
+def test_envelope_channels_forgive_a_camera_shake_of_up_to_the_radius():
+    x = torch.rand(2, 3, 13, 17)
+    for r in (1, 3):  # the slice implementation is max_pool2d's window, clipped at the border
+        assert torch.equal(box_max(x, r), F.max_pool2d(x, 2 * r + 1, 1, r))
+    stacked = StackedInputs(Normalize([0.5] * 3, [0.25] * 3), nn.Identity(), False, False, 3)
+    assert StackedInputs.channels(3, False, False, 3) == 10
+    bg = torch.rand(1, 3, 32, 32)
+    shaken = torch.roll(bg, (3, -2), (2, 3))  # the camera moved by (3, -2) pixels
+    # away from the wrapped border, every pixel lies within the background's 7x7 range ...
+    assert stacked(shaken, bg, bg)[0, 9, 4:-4, 4:-4].max() == 0
+    assert (shaken - bg).abs().amax(1)[0, 4:-4, 4:-4].mean() > 0.2  # ... while the plain difference is large
+    assert stacked(torch.full_like(bg, 2.0), bg, bg)[0, 9].min() >= 4  # a colour no neighbour has

@@ -10,7 +10,7 @@ headline: f_measure   # CDnet's overall F (per video -> per category -> mean); s
 headline_mode: max
 
 trainer:
-  max_epochs: 1           # one pass over 6000 procedural clips (more scenes beat repeating fewer)
+  max_epochs: 1           # one pass over 5600 procedural clips (more scenes beat repeating fewer)
   val_check_interval: 0.25  # validate (and keep the best checkpoint) four times during the pass
   precision: bf16-mixed  # autocast: faster on CPUs with bf16 support and on recent GPUs; export stays fp32
 
@@ -21,6 +21,7 @@ module:
   jaccard_weight: 1.0  # relaxed Jaccard term beside the BCE (Tezcan et al.)
   difference_channels: true  # add max |frame - background| channels (the classical cue) to the 9 inputs
   distortion_channels: true  # add |frame - a * background| channels, a the best brightness ratio (shadows)
+  envelope_radius: 3         # add a channel: the frame's excess over the backgrounds' 7x7 range (jitter); 0: off
   pos_weight: 1.0      # BCE weight of motion pixels (> 1 trades precision for recall)
   channels_last: true
   optimizer:

@@ -25,6 +25,21 @@ STAGES = ("val", "test")
 MIN_AGREEMENT = 0.9999  # fraction of pixels whose 0/255 mask ONNX Runtime and PyTorch must agree on
 
 
+def box_max(x: torch.Tensor, r: int) -> torch.Tensor:
+    """Max of x over the (2r + 1)^2 window around each pixel (clipped at the border): a row pass and a
+    column pass of shifted slices, 10x faster on CPU than max_pool2d at stride 1, and exact."""
+    h, w = x.shape[-2:]
+    padded = F.pad(x, (r, r, 0, 0), mode="replicate")  # edge copies never exceed the clipped window's max
+    rows = padded[..., :, 0:w]
+    for dx in range(1, 2 * r + 1):
+        rows = torch.maximum(rows, padded[..., :, dx : dx + w])
+    padded = F.pad(rows, (0, 0, r, r), mode="replicate")
+    out = padded[..., 0:h, :]
+    for dy in range(1, 2 * r + 1):
+        out = torch.maximum(out, padded[..., dy : dy + h, :])
+    return out
+
+
 class StackedInputs(nn.Module):
     """(frame, empty, recent) images in [0, 1] -> each normalized, stacked to 9 channels -> the network.
 
@@ -34,18 +49,29 @@ class StackedInputs(nn.Module):
     colour distortion from each background, |frame - a * background| with the brightness ratio `a` that
     fits best (Horprasert et al. 1999), the cue classical shadow detectors use: near zero where a shadow or
     a change of light only scales the background, large where an object's colour differs. Multiplicative
-    relations like this one are hard for a small network to learn from the raw images.
+    relations like this one are hard for a small network to learn from the raw images. With
+    `envelope_radius` r > 0, one more: how far the frame's colour lies outside the range the two
+    backgrounds take over the (2r + 1)^2 pixels around it (per colour channel, the largest excess), near
+    zero where the camera shook by up to r pixels or leaves and water move within the window
+    (cameraJitter, dynamicBackground, waving trees), the neighbourhood matching ViBe and its successors
+    do. One range for both backgrounds costs half of one each and scored the same (docs/BENCHMARKS.md).
     """
 
     def __init__(
-        self, normalize: nn.Module, net: nn.Module, differences: bool = True, distortion: bool = True
+        self,
+        normalize: nn.Module,
+        net: nn.Module,
+        differences: bool = True,
+        distortion: bool = True,
+        envelope_radius: int = 3,
     ) -> None:
         super().__init__()
         self.normalize, self.net, self.differences, self.distortion = normalize, net, differences, distortion
+        self.radius = envelope_radius
 
     @staticmethod
-    def channels(image_channels: int, differences: bool, distortion: bool) -> int:
-        return 3 * image_channels + (2 if differences else 0) + (2 if distortion else 0)
+    def channels(image_channels: int, differences: bool, distortion: bool, envelope_radius: int) -> int:
+        return 3 * image_channels + 2 * (int(differences) + int(distortion)) + int(envelope_radius > 0)
 
     def forward(self, frame: torch.Tensor, empty: torch.Tensor, recent: torch.Tensor) -> torch.Tensor:
         parts = [self.normalize(frame), self.normalize(empty), self.normalize(recent)]
@@ -55,6 +81,10 @@ class StackedInputs(nn.Module):
             for bg in (empty, recent):  # a: least-squares brightness ratio, kept finite on black pixels
                 ratio = (frame * bg).sum(1, keepdim=True) / ((bg * bg).sum(1, keepdim=True) + 1e-3)
                 parts.append(4 * (frame - ratio.clamp(0, 2) * bg).abs().amax(1, keepdim=True))
+        if self.radius > 0:  # one range for both backgrounds: half the cost of one each, as good
+            hi = box_max(torch.maximum(empty, recent), self.radius)
+            lo = -box_max(-torch.minimum(empty, recent), self.radius)
+            parts.append(4 * (F.relu(frame - hi) + F.relu(lo - frame)).amax(1, keepdim=True))
         return self.net(torch.cat(parts, 1))
 
 
@@ -104,10 +134,12 @@ class BackgroundSubtractionTask(VisionTask):
         pos_weight: float = 1.0,
         difference_channels: bool = True,
         distortion_channels: bool = True,
+        envelope_radius: int = 3,
         **kwargs: Any,
     ) -> None:
         self._differences = difference_channels  # read by build_network, which the base __init__ calls
         self._distortion = distortion_channels
+        self._radius = envelope_radius
         super().__init__(*args, **kwargs)
         if not 0 < threshold < 1:
             raise ConfigError(f"module.threshold must be in (0, 1), got {threshold}")
@@ -123,9 +155,9 @@ class BackgroundSubtractionTask(VisionTask):
 
     def build_network(self, model: dict, in_channels: int, mean: list[float], std: list[float]) -> nn.Module:
         # Any frame size: `forward` pads to the network's size multiple and crops the logits back.
-        channels = StackedInputs.channels(in_channels, self._differences, self._distortion)
+        channels = StackedInputs.channels(in_channels, self._differences, self._distortion, self._radius)
         net = self.instantiate_model(model, check_size=False, in_channels=channels, num_classes=1)
-        return StackedInputs(Normalize(mean, std), net, self._differences, self._distortion)
+        return StackedInputs(Normalize(mean, std), net, self._differences, self._distortion, self._radius)
 
     @property
     def size_multiple(self) -> int:
