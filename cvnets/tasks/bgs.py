@@ -26,8 +26,11 @@ MIN_AGREEMENT = 0.9999  # fraction of pixels whose 0/255 mask ONNX Runtime and P
 
 
 def box_max(x: torch.Tensor, r: int) -> torch.Tensor:
-    """Max of x over the (2r + 1)^2 window around each pixel (clipped at the border): a row pass and a
-    column pass of shifted slices, 10x faster on CPU than max_pool2d at stride 1, and exact."""
+    """Max of x over the (2r + 1)^2 window around each pixel (clipped at the border). PyTorch: a row pass
+    and a column pass of shifted slices, 10x faster on CPU than its max_pool2d at stride 1; the ONNX
+    graph: MaxPool, which ONNX Runtime runs faster than the slices. Both exact, so they agree."""
+    if torch.onnx.is_in_onnx_export():
+        return F.max_pool2d(x, 2 * r + 1, 1, r)
     h, w = x.shape[-2:]
     padded = F.pad(x, (r, r, 0, 0), mode="replicate")  # edge copies never exceed the clipped window's max
     rows = padded[..., :, 0:w]
