@@ -29,6 +29,13 @@ CASES = {
         "error: data.handwriting: need 0 < min_width <= max_width, got 2",
     ),
     "unknown framing": (("module.framing=crop",), "error: module.framing must be one of resize, digit"),
+    "negative bgs envelope radius": (
+        ("task=bgs", "module.envelope_radius=-1"),
+        (
+            "error: module.envelope_radius must be a whole number of pixels >= 0 (0: no envelope channel)",
+            "got -1",
+        ),
+    ),
 }
 
 

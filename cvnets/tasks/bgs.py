@@ -140,6 +140,11 @@ class BackgroundSubtractionTask(VisionTask):
         envelope_radius: int = 3,
         **kwargs: Any,
     ) -> None:
+        if isinstance(envelope_radius, bool) or not isinstance(envelope_radius, int) or envelope_radius < 0:
+            raise ConfigError(
+                f"module.envelope_radius must be a whole number of pixels >= 0 (0: no envelope channel), "
+                f"got {envelope_radius!r}"
+            )
         self._differences = difference_channels  # read by build_network, which the base __init__ calls
         self._distortion = distortion_channels
         self._radius = envelope_radius
