@@ -152,7 +152,7 @@ def test_network_input_cues_tell_a_shadow_from_an_object():
     assert distortion[0].abs().max() < 1e-2 and (distortion[1] > 0.5).all()
 
 
-def test_envelope_channels_forgive_a_camera_shake_of_up_to_the_radius():
+def test_envelope_channel_forgives_a_camera_shake_of_up_to_the_radius():
     x = torch.rand(2, 3, 13, 17)
     for r in (1, 3):  # the slice implementation is max_pool2d's window, clipped at the border
         assert torch.equal(box_max(x, r), F.max_pool2d(x, 2 * r + 1, 1, r))

@@ -84,7 +84,7 @@ class StackedInputs(nn.Module):
             for bg in (empty, recent):  # a: least-squares brightness ratio, kept finite on black pixels
                 ratio = (frame * bg).sum(1, keepdim=True) / ((bg * bg).sum(1, keepdim=True) + 1e-3)
                 parts.append(4 * (frame - ratio.clamp(0, 2) * bg).abs().amax(1, keepdim=True))
-        if self.radius > 0:  # one range for both backgrounds: half the cost of one each, as good
+        if self.radius > 0:
             hi = box_max(torch.maximum(empty, recent), self.radius)
             lo = -box_max(-torch.minimum(empty, recent), self.radius)
             parts.append(4 * (F.relu(frame - hi) + F.relu(lo - frame)).amax(1, keepdim=True))
