@@ -27,11 +27,13 @@ from benchmarks.common import (
     REPO,
     ValidationTimer,
     counted_flops,
+    cpu_autocast,
     machine,
     median_time,
     peak_flops,
     run_train,
     table,
+    trained_precision,
     write_section,
 )
 from cvnets.classical.bgs import make_method
@@ -74,7 +76,7 @@ def throughput(task: BackgroundSubtractionTask, dataset, batch: int, framework: 
             max_epochs=1,
             limit_train_batches=STEPS,
             limit_val_batches=0,
-            precision="bf16-mixed",
+            precision=trained_precision(),
             deterministic=True,
             logger=False,
             enable_checkpointing=False,
@@ -92,7 +94,7 @@ def throughput(task: BackgroundSubtractionTask, dataset, batch: int, framework: 
         if i == STEPS:
             break
         f, e, r = (x.contiguous(memory_format=torch.channels_last) for x in (f, e, r))
-        with torch.autocast("cpu", dtype=torch.bfloat16):
+        with cpu_autocast(trained_precision()):
             logits = net(f, e, r)
         loss = net.loss(logits.float(), y)
         opt.zero_grad()
@@ -169,6 +171,8 @@ def main() -> None:
     step_flops = training_flops(task.train(), collate([train[i] for i in range(batch)]))
     flops_per_frame = step_flops / (batch * train.samples_per_clip)
     peak32, peak16 = peak_flops(torch.float32), peak_flops(torch.bfloat16)
+    precision = trained_precision()
+    peak = peak16 if precision.startswith("bf16") else peak32
     lat = {}
     session_model = load_model(onnx_path)
     eager = task.eval()
@@ -193,8 +197,8 @@ def main() -> None:
         ("plain loop, same model/data/batch", f"{plain:.0f} frames/s", ""),
         ("framework / plain", f"{fw / plain:.2f}", ">= 0.90"),
         (
-            "training FLOPs per frame (fwd + bwd) / share of measured bf16 matmul peak",
-            f"{flops_per_frame / 1e9:.2f} GFLOP / {fw * flops_per_frame / peak16:.1%} "
+            f"training FLOPs per frame (fwd + bwd) / share of the measured matmul peak at {precision}",
+            f"{flops_per_frame / 1e9:.2f} GFLOP / {fw * flops_per_frame / peak:.1%} "
             f"(peak bf16 {peak16 / 1e9:.0f}, fp32 {peak32 / 1e9:.0f} GFLOP/s)",
             "",
         ),

@@ -156,6 +156,20 @@ def framework_throughput(
     return steps * batch / (time.perf_counter() - t)
 
 
+def trained_precision(precision: str = "bf16-mixed") -> str:
+    """The precision a run configured with `precision` trains at on this CPU (32-true without bf16)."""
+    from cvnets.pipeline import trainer_precision
+
+    return trainer_precision(precision, "cpu")
+
+
+def cpu_autocast(precision: str):
+    """The autocast Lightning's `precision` applies on a CPU (none for 32-true), for hand-written loops."""
+    import torch
+
+    return torch.autocast("cpu", dtype=torch.bfloat16, enabled=str(precision).startswith("bf16"))
+
+
 def plain_throughput(
     task: L.LightningModule, dataset, batch: int, steps: int, workers: int, loss_fn
 ) -> float:

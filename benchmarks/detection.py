@@ -25,12 +25,14 @@ from benchmarks.common import (
     REPO,
     ValidationTimer,  # noqa: F401  (named in the overrides below)
     counted_flops,
+    cpu_autocast,
     framework_throughput,
     machine,
     median_time,
     peak_flops,
     table,
     timed_run,
+    trained_precision,
     write_section,
 )
 from cvnets.data.detection import ShapeBoxesDataset, collate
@@ -103,7 +105,7 @@ def main() -> None:
     net = task.net.train().to(memory_format=torch.channels_last)
 
     def step() -> None:
-        with torch.autocast("cpu", dtype=torch.bfloat16):
+        with cpu_autocast(trained_precision()):
             out = net(x.contiguous(memory_format=torch.channels_last))
         task.net[1].loss([o.float() for o in out], targets)[0].backward()
 

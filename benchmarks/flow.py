@@ -29,12 +29,14 @@ from PIL import Image
 from benchmarks.common import (
     REPO,
     counted_flops,
+    cpu_autocast,
     framework_throughput,
     machine,
     median_time,
     peak_flops,
     table,
     timed_run,
+    trained_precision,
     write_section,
 )
 from cvnets.classical.flow import make_method
@@ -130,14 +132,14 @@ def main(quick: bool = False) -> None:
         train[i]
     generator = 100 / (time.perf_counter() - start)
     batch = 8
-    fw = framework_throughput(task, train, batch, STEPS, 0, tmp, precision="bf16-mixed")  # as trained
+    fw = framework_throughput(task, train, batch, STEPS, 0, tmp, precision=trained_precision())  # as trained
     plain = plain_loop(task, train, batch, STEPS)
     a, b = (torch.stack([train[i][0][k] for i in range(batch)]) for k in (0, 1))
     flow = torch.stack([train[i][1] for i in range(batch)])
     valid = torch.ones(batch, *SIZE, dtype=torch.bool)
 
     def step() -> None:
-        with torch.autocast("cpu", dtype=torch.bfloat16):
+        with cpu_autocast(trained_precision()):
             preds = task.net.train().predictions(a, b)
         multiscale_loss(preds, flow, valid, list(task.hparams.loss_weights), False).backward()
 
@@ -146,7 +148,7 @@ def main(quick: bool = False) -> None:
 
     fns_cfg = ("model=flownet_s",)
     fns_task = _flownet_task(tmp)
-    fns_speed = framework_throughput(fns_task, train, batch, STEPS, 0, tmp, precision="bf16-mixed")
+    fns_speed = framework_throughput(fns_task, train, batch, STEPS, 0, tmp, precision=trained_precision())
     pairs = round(DATA["train"]["size"] * fns_speed / fw)
     fns = timed_run("task=flow", "flownet_s", tmp, *fns_cfg, f"data.train.size={pairs}", *few)
 
@@ -228,7 +230,7 @@ def plain_loop(task: FlowTask, dataset, batch: int, steps: int) -> float:
         if i == steps:
             break
         cl = torch.channels_last
-        with torch.autocast("cpu", dtype=torch.bfloat16):
+        with cpu_autocast(trained_precision()):
             preds = net.predictions(a.contiguous(memory_format=cl), b.contiguous(memory_format=cl))
         loss = multiscale_loss(preds, flow, valid, list(hp.loss_weights), False)
         opt.zero_grad()

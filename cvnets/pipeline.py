@@ -87,12 +87,32 @@ def data_shape(datamodule: DataModule) -> dict[str, Any]:
     }
 
 
+def cpu_has_bf16() -> bool:
+    """Whether oneDNN has bf16 kernels for this CPU (AVX512 with BF16 or AMX, or AVX512 core emulating
+    it). Without them (AVX2-only CPUs: many laptops, AMD Zen 2/3) bf16 autocast falls back to reference
+    kernels: a U-Net training step measured 10x slower than in fp32 on such a CPU."""
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):  # an unusual build: trust the configured precision
+        return True
+
+
 def trainer_precision(precision: Any, accelerator: Any) -> Any:
-    """The configured precision, except bf16 on a CUDA GPU without bf16 (before Ampere): 16-mixed."""
+    """The configured precision, except where the hardware lacks bf16: 16-mixed on a CUDA GPU before
+    Ampere, 32-true on a CPU without bf16 kernels (`cpu_has_bf16`). Each fallback is logged."""
+    if not str(precision).startswith("bf16"):
+        return precision
     on_cuda = accelerator in ("gpu", "cuda", "auto") and torch.cuda.is_available()
-    if str(precision).startswith("bf16") and on_cuda and not torch.cuda.is_bf16_supported():
+    if on_cuda and not torch.cuda.is_bf16_supported():
         log.warning("this GPU has no bf16: training with precision=16-mixed instead of %s", precision)
         return "16-mixed"
+    if not on_cuda and accelerator in ("cpu", "auto", None) and not cpu_has_bf16():
+        log.warning(
+            "this CPU has no bf16 kernels (it would run ~10x slower than fp32): training with "
+            "precision=32-true instead of %s",
+            precision,
+        )
+        return "32-true"
     return precision
 
 

@@ -151,3 +151,13 @@ def test_batches_do_not_depend_on_worker_count():
         return torch.cat([x for x, _ in dm.train_dataloader()])
 
     assert torch.equal(first_epoch(0), first_epoch(2))
+
+
+def test_bf16_falls_back_to_fp32_on_a_cpu_without_bf16_kernels():
+    from cvnets.pipeline import cpu_has_bf16, trainer_precision
+
+    assert trainer_precision("32-true", "cpu") == "32-true"
+    assert trainer_precision("16-mixed", "cpu") == "16-mixed"
+    for accelerator in ("cpu", "auto") if not torch.cuda.is_available() else ("cpu",):
+        expected = "bf16-mixed" if cpu_has_bf16() else "32-true"  # AVX2-only CPUs: reference kernels
+        assert trainer_precision("bf16-mixed", accelerator) == expected
