@@ -12,7 +12,7 @@ headline_mode: max
 trainer:
   max_epochs: 1           # one pass over 5600 procedural clips (more scenes beat repeating fewer)
   val_check_interval: 0.25  # validate (and keep the best checkpoint) four times during the pass
-  precision: bf16-mixed  # autocast where the CPU or GPU has bf16 kernels (else fp32, logged); export stays fp32
+  precision: bf16-mixed  # bf16 autocast where there are bf16 kernels (README: Precision); export stays fp32
 
 module:
   _target_: cvnets.tasks.bgs.BackgroundSubtractionTask

@@ -14,7 +14,7 @@ folder:  # what data=folder reads for this task (data=coco and data=yolo say the
 
 trainer:
   max_epochs: 8
-  precision: bf16-mixed  # autocast where the CPU or GPU has bf16 kernels (else fp32, logged); export stays fp32
+  precision: bf16-mixed  # bf16 autocast where there are bf16 kernels (README: Precision); export stays fp32
   gradient_clip_val: 10.0
 
 module:

@@ -16,7 +16,7 @@ folder:  # what data=folder reads for this task: FlyingChairs, Middlebury, Sinte
 trainer:
   max_epochs: 1              # one pass over data.train.size procedural pairs (new pairs beat repeats)
   val_check_interval: 0.25   # validate (and keep the best checkpoint) four times during the pass
-  precision: bf16-mixed      # autocast where the CPU or GPU has bf16 kernels (else fp32, logged); export stays fp32
+  precision: bf16-mixed      # bf16 autocast where there are bf16 kernels (README: Precision); export stays fp32
   gradient_clip_val: 1.0
 
 module:

@@ -14,7 +14,7 @@ folder:  # what data=folder reads for this task
 
 trainer:
   max_epochs: 4
-  precision: bf16-mixed  # autocast, ~2.5x faster on a CPU with AMX (fp32 where there are no bf16 kernels, logged)
+  precision: bf16-mixed  # ~2.5x faster on a CPU with AMX; fallbacks: README, Precision
 
 module:
   _target_: cvnets.tasks.segmentation.SegmentationTask
