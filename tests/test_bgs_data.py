@@ -140,14 +140,15 @@ def test_background_model_rule():
 def test_network_input_cues_tell_a_shadow_from_an_object():
     """The colour-distortion channels are ~0 where the frame only darkens the background (a shadow) and
     large where an object of another colour covers it; the plain difference channels are large for both."""
-    stacked = StackedInputs(Normalize([0.5] * 3, [0.25] * 3), nn.Identity(), True, True, 0)
-    assert StackedInputs.channels(3, True, True, 0) == 13
+    stacked = StackedInputs(Normalize([0.5] * 3, [0.25] * 3), nn.Identity(), True, True, 0, signed=True)
+    assert StackedInputs.channels(3, True, True, 0, True) == 16
     bg = torch.tensor([0.6, 0.4, 0.2]).view(1, 3, 1, 1).expand(1, 3, 2, 2).clone()
     frame = bg.clone()
     frame[..., 0, :] *= 0.4  # top row: a hard shadow
     frame[..., 1, :] = torch.tensor([0.2, 0.3, 0.5]).view(3, 1)  # bottom row: a bluish object
     x = stacked(frame, bg, bg)
-    difference, distortion = x[0, 9], x[0, 11]
+    signed, difference, distortion = x[0, 9:12], x[0, 12], x[0, 14]
+    assert torch.allclose(signed, 4 * (frame - bg)[0])  # the colour of the change, not only its size
     assert (difference > 0.5).all()
     assert distortion[0].abs().max() < 1e-2 and (distortion[1] > 0.5).all()
 
@@ -156,8 +157,8 @@ def test_envelope_channel_forgives_a_camera_shake_of_up_to_the_radius():
     x = torch.rand(2, 3, 13, 17)
     for r in (1, 3):  # the slice implementation is max_pool2d's window, clipped at the border
         assert torch.equal(box_max(x, r), F.max_pool2d(x, 2 * r + 1, 1, r))
-    stacked = StackedInputs(Normalize([0.5] * 3, [0.25] * 3), nn.Identity(), False, False, 3)
-    assert StackedInputs.channels(3, False, False, 3) == 10
+    stacked = StackedInputs(Normalize([0.5] * 3, [0.25] * 3), nn.Identity(), False, False, 3, signed=False)
+    assert StackedInputs.channels(3, False, False, 3, False) == 10
     bg = torch.rand(1, 3, 32, 32)
     shaken = torch.roll(bg, (3, -2), (2, 3))  # the camera moved by (3, -2) pixels
     # away from the wrapped border, every pixel lies within the background's 7x7 range ...

@@ -30,7 +30,7 @@ train:
 val:
   _target_: cvnets.data.bgs.ProceduralVideosDataset
   split: val
-  size: 10           # clips, every frame in order
+  size: 30           # clips, every frame in order: 3 per category (10 picked mid-run checkpoints on noise)
   seed: ${seed}
   image_size: ${data.image_size}
   video: ${data.video}

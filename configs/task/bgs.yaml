@@ -22,6 +22,7 @@ module:
   difference_channels: true  # add max |frame - background| channels (the classical cue) to the 9 inputs
   distortion_channels: true  # add |frame - a * background| channels, a the best brightness ratio (shadows)
   envelope_radius: 3         # add a channel: the frame's excess over the backgrounds' 7x7 range (jitter); 0: off
+  signed_difference_channels: true  # add frame - empty background per colour (weak, coherent objects)
   pos_weight: 1.0      # BCE weight of motion pixels (> 1 trades precision for recall)
   channels_last: true
   optimizer:

@@ -46,7 +46,11 @@ def box_max(x: torch.Tensor, r: int) -> torch.Tensor:
 class StackedInputs(nn.Module):
     """(frame, empty, recent) images in [0, 1] -> each normalized, stacked to 9 channels -> the network.
 
-    With `differences`, two more channels: the largest absolute difference over the colour channels of
+    With `signed`, three more: frame - empty background per colour channel (x4). The network could form
+    them from the normalized images, but given directly they let it pool evidence over an object that
+    differs from the background by a few grey levels (camouflage, haze, night): signed sensor noise
+    averages out over an area, the absolute differences below keep a bias of ~0.8 sigma. With
+    `differences`, two more channels: the largest absolute difference over the colour channels of
     the frame from each background (x4, so a 64-level difference is about 1), the cue every classical
     method thresholds, given to the network directly rather than learnt. With `distortion`, two more: the
     colour distortion from each background, |frame - a * background| with the brightness ratio `a` that
@@ -67,17 +71,23 @@ class StackedInputs(nn.Module):
         differences: bool = True,
         distortion: bool = True,
         envelope_radius: int = 3,
+        signed: bool = True,
     ) -> None:
         super().__init__()
         self.normalize, self.net, self.differences, self.distortion = normalize, net, differences, distortion
-        self.radius = envelope_radius
+        self.radius, self.signed = envelope_radius, signed
 
     @staticmethod
-    def channels(image_channels: int, differences: bool, distortion: bool, envelope_radius: int) -> int:
-        return 3 * image_channels + 2 * (int(differences) + int(distortion)) + int(envelope_radius > 0)
+    def channels(
+        image_channels: int, differences: bool, distortion: bool, envelope_radius: int, signed: bool
+    ) -> int:
+        c = image_channels
+        return (3 + int(signed)) * c + 2 * (int(differences) + int(distortion)) + int(envelope_radius > 0)
 
     def forward(self, frame: torch.Tensor, empty: torch.Tensor, recent: torch.Tensor) -> torch.Tensor:
         parts = [self.normalize(frame), self.normalize(empty), self.normalize(recent)]
+        if self.signed:
+            parts.append(4 * (frame - empty))
         if self.differences:
             parts += [4 * (frame - bg).abs().amax(1, keepdim=True) for bg in (empty, recent)]
         if self.distortion:
@@ -138,6 +148,7 @@ class BackgroundSubtractionTask(VisionTask):
         difference_channels: bool = True,
         distortion_channels: bool = True,
         envelope_radius: int = 3,
+        signed_difference_channels: bool = True,
         **kwargs: Any,
     ) -> None:
         if isinstance(envelope_radius, bool) or not isinstance(envelope_radius, int) or envelope_radius < 0:
@@ -148,6 +159,7 @@ class BackgroundSubtractionTask(VisionTask):
         self._differences = difference_channels  # read by build_network, which the base __init__ calls
         self._distortion = distortion_channels
         self._radius = envelope_radius
+        self._signed = signed_difference_channels
         super().__init__(*args, **kwargs)
         if not 0 < threshold < 1:
             raise ConfigError(f"module.threshold must be in (0, 1), got {threshold}")
@@ -163,9 +175,10 @@ class BackgroundSubtractionTask(VisionTask):
 
     def build_network(self, model: dict, in_channels: int, mean: list[float], std: list[float]) -> nn.Module:
         # Any frame size: `forward` pads to the network's size multiple and crops the logits back.
-        channels = StackedInputs.channels(in_channels, self._differences, self._distortion, self._radius)
+        cues = (self._differences, self._distortion, self._radius, self._signed)
+        channels = StackedInputs.channels(in_channels, *cues)
         net = self.instantiate_model(model, check_size=False, in_channels=channels, num_classes=1)
-        return StackedInputs(Normalize(mean, std), net, self._differences, self._distortion, self._radius)
+        return StackedInputs(Normalize(mean, std), net, *cues)
 
     @property
     def size_multiple(self) -> int:
