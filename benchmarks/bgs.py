@@ -1,6 +1,6 @@
 """Background subtraction benchmarks, each measured in this one run (compare ratios; shared machines vary).
 
-    .venv/bin/python -m benchmarks.bgs               # ~25 minutes on 2 CPU cores
+    .venv/bin/python -m benchmarks.bgs               # ~17 minutes on 2 AMX cores, ~31 in fp32 on AVX2
 
 1. The default `python train.py task=bgs`: wall time, test F-measure (overall, per category), val F over time.
 2. The classical methods (MOG2, KNN, ViBe, temporal median) scored by `eval.py task=bgs method=...` on the

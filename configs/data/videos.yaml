@@ -22,7 +22,7 @@ video:  # cvnets.data.synthetic.videos.VideoConfig
 train:
   _target_: cvnets.data.bgs.ProceduralVideosDataset
   split: train
-  size: 5600         # clips (about 14 minutes on 2 cores: the <= 15 minute default run)
+  size: 5600         # clips (13 minutes on 2 AMX cores in bf16, the <= 15 minute bar; 25 in fp32 on AVX2)
   seed: ${seed}
   image_size: ${data.image_size}
   samples_per_clip: ${data.samples_per_clip}
