@@ -1,5 +1,6 @@
 """Helpers shared by the benchmark scripts: machine description, timing, and writing the results doc."""
 
+import functools
 import json
 import os
 import platform
@@ -156,6 +157,7 @@ def framework_throughput(
     return steps * batch / (time.perf_counter() - t)
 
 
+@functools.cache  # decided once per run, so the fallback is logged once
 def trained_precision(precision: str = "bf16-mixed") -> str:
     """The precision a run configured with `precision` trains at on this CPU (32-true without bf16)."""
     from cvnets.pipeline import trainer_precision
