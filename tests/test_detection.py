@@ -28,7 +28,7 @@ from cvnets.tasks.detection import DetectionTask, _in_image_coordinates, select
 SMOKE = ("task=detection", "debug=smoke", "data.image_size=64", "model.width=0.125")
 # Long enough to find boxes with some confidence (an untrained net scores many overlapping boxes
 # alike, and NMS among near-equals is arbitrary); the metric and the graph at the same thresholds.
-LOW = ("trainer.max_epochs=30", "module.nms.score_threshold=0.05", "module.eval_nms.score_threshold=0.05")
+LOW = ("trainer.max_epochs=40", "module.nms.score_threshold=0.05", "module.eval_nms.score_threshold=0.05")
 
 
 def test_boxes_come_from_the_visible_masks():
@@ -310,6 +310,7 @@ def photos(tmp_path_factory):
         "data=coco",
         f"data.root={root}/coco",
         "data.image_size=64",
+        "trainer.precision=32-true",  # the same model whether or not the CPU has bf16 kernels
         f"hydra.run.dir={root}/run",
         root=root,
     )
@@ -343,9 +344,7 @@ def test_eval_ckpt_and_onnx_agree_and_predict_scores_like_eval(photos):
             root=root,
         )
         got[kind] = json.loads(out.read_text())
-    # a model that finds boxes, so the agreements below say something (0.048 when trained in fp32, where
-    # the CPU has no bf16 kernels; above 0.05 in bf16)
-    assert got["onnx"]["map"] > 0.02
+    assert got["onnx"]["map"] > 0.05  # a model that finds boxes, so the agreements below say something
     assert got["ckpt"]["map"] == pytest.approx(got["onnx"]["map"], abs=1e-3)
     proc = run_entry(
         "predict.py",
