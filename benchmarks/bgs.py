@@ -160,8 +160,12 @@ def main() -> None:
     train = ProceduralVideosDataset(400, "train", 0, 128, samples_per_clip=per_clip)
     batch = 8
     best = run_dir / "checkpoints" / "best.ckpt"
-    plain = throughput(BackgroundSubtractionTask.from_checkpoint(best), train, batch, False, tmp)
-    fw = throughput(task, train, batch, True, tmp)
+
+    # the better of two runs each, as for classification: one run of 30 steps read 0.88 or 1.02 (12-17)
+    def speed(framework: bool) -> float:
+        return throughput(BackgroundSubtractionTask.from_checkpoint(best), train, batch, framework, tmp)
+
+    plain, fw = max(speed(False), speed(False)), max(speed(True), speed(True))
     t = time.perf_counter()
     for i in range(20):
         train[i]
