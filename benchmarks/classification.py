@@ -52,7 +52,6 @@ ABLATIONS = (
     ("nothing (the default generator)", ()),
     ("writing styles: only the first per class", ("data.handwriting.styles=false",)),
     ("slant, aspect and rotation", ("data.handwriting.slant=false",)),
-    ("proportions (where the parts meet)", ("data.handwriting.proportion=false",)),
     ("elastic warp", ("data.handwriting.elastic=false",)),
     ("pen pressure (strokes thin and thicken)", ("data.handwriting.pressure=false",)),
     ("wide pens (max width 1.5 -> 1.05 px)", ("data.handwriting.max_width=1.05",)),

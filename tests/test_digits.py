@@ -95,7 +95,6 @@ def test_each_handwriting_switch_changes_the_digits():
     for change in (
         {"styles": False},
         {"slant": False},
-        {"proportion": False},
         {"elastic": False},
         {"pressure": False},
         {"max_width": 0.6},

@@ -8,7 +8,6 @@ mean: [0.1]
 handwriting:  # the generator's sources of variety (cvnets.data.synthetic.digits.Handwriting); all on
   styles: true     # every writing style per class (open/closed 4, crossed 7, looped 2, ...)
   slant: true      # random aspect, slant and rotation
-  proportion: true # where the parts meet: an 8's waist, a 9's loop, a 4's bar higher or lower
   elastic: true    # smooth elastic warp of the pen path
   pressure: true   # strokes thin and thicken with pen pressure
   min_width: 0.45  # pen width range (px at 28x28)

@@ -1,8 +1,7 @@
 """Procedural MNIST-style handwritten digits: 28x28 grayscale, white ink on black, classes 0-9.
 
 Each class has several pen-stroke templates (writing styles) authored as smooth splines in a 0-100 box.
-Per sample: jittered control points, their proportions remapped (where an 8's loops meet, how
-low a 4's bar sits), a random affine (aspect, slant, rotation up to 15 deg), a smooth
+Per sample: jittered control points, a random affine (aspect, slant, rotation up to 15 deg), a smooth
 elastic displacement of the dense pen positions, then MNIST-like normalisation (the inked digit spans
 ~17-21 px on its longest side, centre of mass at the image centre). Strokes are a sum of Gaussian pen
 dabs; being separable, the whole image is one small matrix product (~70 us per sample on one core). A
@@ -105,7 +104,6 @@ class Handwriting:
 
     styles: bool = True  # every writing style of a class (False: only its first, most common one)
     slant: bool = True  # random aspect, slant and rotation (False: upright, as drawn in the template)
-    proportion: bool = True  # where the parts meet: an 8's waist, a 9's loop, a 4's bar higher or lower
     elastic: bool = True  # smooth elastic warp of the pen path
     pressure: bool = True  # pen pressure along the stroke: strokes thin and thicken
     min_width: float = 0.45  # pen width range: Gaussian dab sigma in pixels at 28x28
@@ -202,6 +200,12 @@ _NOISE_MUL = 1.0 - 0.1 * _NOISE_RNG.random((_MAX_SIZE, _MAX_SIZE), dtype=np.floa
 _NOISE_ADD = 0.03 * _NOISE_RNG.random((_MAX_SIZE, _MAX_SIZE), dtype=np.float32)  # faint background speckle
 
 
+def _fit(offset: float, lo: float, hi: float, size: int, width: float) -> float:
+    """Shift a centre-of-mass offset just enough that the stroke span [lo, hi] + ink stays in the frame."""
+    margin = max(2.5, 1.0 + 2.0 * width) * size / 28.0  # a pen of `width` (dab sigma, px) inks ~2 sigma out
+    return offset + max(0.0, margin - (lo + offset)) - max(0.0, hi + offset - (size - 1 - margin))
+
+
 def render_digit(
     rng: np.random.Generator, label: int, size: int = IMAGE_SIZE, style: Handwriting = DEFAULT_HANDWRITING
 ) -> np.ndarray:
@@ -209,8 +213,7 @@ def render_digit(
     if not 0 <= label < 10 or not 8 <= size <= _MAX_SIZE:
         raise ValueError(f"need 0 <= label < 10 and 8 <= size <= {_MAX_SIZE}, got {label=}, {size=}")
     cum = _CUM_WEIGHTS[label]
-    # 0 style, 1 jitter, 2-22 waves, 23-36 affine, size, pen, position, ink, 37-39 scan, 40-41 proportion
-    uu = rng.random(42)
+    uu = rng.random(40)  # 0 style, 1 jitter, 2-22 waves, 23-36 affine, size, pen, position, ink, 37-39 scan
     u = uu.tolist()
     pick = min(bisect.bisect(cum, u[0] * cum[-1]), len(cum) - 1) if style.styles else 0
     tpl = _TEMPLATES[label][pick]
@@ -218,11 +221,6 @@ def render_digit(
     # with right-leaning bias; small rotation)
     ctrl = tpl.ctrl.copy()
     ctrl[:2] += rng.standard_normal((2, ctrl.shape[1])) * (0.02 + 0.03 * u[1])
-    if style.proportion:
-        # monotone remap t -> t + a t (1 - t) per axis (|a| <= 0.3 across, 0.4 down): the ends stay, the
-        # middle moves, so an 8's waist drawn at 45% of the height lands anywhere in 35-55%
-        a = np.array([[(u[40] - 0.5) * 0.6], [(u[41] - 0.5) * 0.8]])
-        ctrl[:2] += a * ctrl[:2] * (1.0 - ctrl[:2])
     if style.slant:
         aspect, shear, rot = 0.5 * 2.5 ** u[23], -0.3 + 0.8 * u[24], (u[25] - 0.5) * 0.52
     else:
@@ -253,15 +251,8 @@ def render_digit(
     sigma = width * px * math.sqrt(2.0)
     kx, ky = 1.0 / (sigma * (0.85 + 0.3 * u[28])), 1.0 / (sigma * (0.85 + 0.3 * u[29]))
     dx, dy = (u[30] - 0.5) * 1.4 * px * spread, (u[31] - 0.5) * 1.4 * px * spread
-    scan = _scan_size(size, u[38]) if u[37] < style.lowres else 0
-    blur = 14.0 / scan if scan else 0.0  # half a coarse pixel (px at 28x28): its upsampling spreads ink
-    # centred by mass, a lopsided digit (a 7's heavy bar) or a wide pen seen through a coarse scan can
-    # reach past the frame: shrink it until its ink fits, rather than move its centre of mass. The ink
-    # reaches ~2 pen sigmas past the stroke centre line, and a coarse scan spreads it `blur` px more.
-    room = (size - 1) / 2.0 - max(2.5, 1.0 + 2.0 * width + blur) * px
-    for c, lo, hi, d in ((mx / mass, x0, x1, dx), (my / mass, y0, y1, dy)):
-        scale = min(scale, (room + d) / max(c - lo, 1e-6), (room - d) / max(hi - c, 1e-6))
-    cx, cy = (size - 1) / 2.0 + dx - mx / mass * scale, (size - 1) / 2.0 + dy - my / mass * scale
+    cx = _fit((size - 1) / 2.0 + dx - mx / mass * scale, x0 * scale, x1 * scale, size, width)
+    cy = _fit((size - 1) / 2.0 + dy - my / mass * scale, y0 * scale, y1 * scale, size, width)
     to_px = np.array([[kx * scale, 0.0, kx * cx], [0.0, ky * scale, ky * cy]])
     grid = np.array([[kx], [ky]], np.float32) * _ARANGE[:size]  # scaled pixel centres per axis
     g = grid[:, :, None] - (to_px @ pts).astype(np.float32)[:, None, :]  # (2, size, K)
@@ -273,8 +264,8 @@ def render_digit(
     density = (g[1] * w.astype(np.float32)) @ g[0].T  # (y, x)
     density *= np.float32(2.5 + 3.5 * u[32])
     img = np.tanh(density, out=density)
-    if scan:
-        img = _coarse_scan(img, scan, u[39])
+    if u[37] < style.lowres:
+        img = _coarse_scan(img, u[38], u[39])
     # ink intensity, plus mild multiplicative and additive noise from random crops of fixed textures
     oy, ox = int(u[33] * (_MAX_SIZE - size)), int(u[34] * (_MAX_SIZE - size))
     img *= _NOISE_MUL[oy : oy + size, ox : ox + size]
@@ -283,18 +274,13 @@ def render_digit(
     return img
 
 
-def _scan_size(size: int, u_size: float) -> int:
-    """Side of a coarse scan of the whole field: 10-20 px at 28x28 (the digit 7-14 px across)."""
-    return max(4, round(size * (10 + 10 * u_size) / 28))
-
-
-def _coarse_scan(img: np.ndarray, low: int, u_method: float) -> np.ndarray:
-    """The digit as a coarse scan sees it: area-averaged to `low` px for the whole field (10-20 at
-    28x28: the digit 7-14 px across), interpolated back (bilinear or bicubic), its peak ink restored (a
-    scanner's contrast)."""
+def _coarse_scan(img: np.ndarray, u_size: float, u_method: float) -> np.ndarray:
+    """The digit as a coarse scan sees it: area-averaged to 10-20 px for the whole field (the digit 7-14
+    px across), interpolated back (bilinear or bicubic), its peak ink restored (a scanner's contrast)."""
     import cv2
 
     size = img.shape[0]
+    low = max(4, round(size * (10 + 10 * u_size) / 28))
     small = cv2.resize(img, (low, low), interpolation=cv2.INTER_AREA)
     method = cv2.INTER_LINEAR if u_method < 0.5 else cv2.INTER_CUBIC
     back = np.clip(cv2.resize(small, (size, size), interpolation=method), 0, None)
