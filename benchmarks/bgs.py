@@ -155,11 +155,11 @@ def main() -> None:
     pets = SHARED / "pets2001_ds3_cam1" / "input"
     stream = stream_fps(onnx_path, pets) if pets.is_dir() else None
 
-    task = BackgroundSubtractionTask.from_checkpoint(run_dir / "checkpoints" / "best.ckpt")
+    best = run_dir / "checkpoints" / "best.ckpt"
+    task = BackgroundSubtractionTask.from_checkpoint(best)
     per_clip = OmegaConf.load(REPO / "configs" / "data" / "videos.yaml").samples_per_clip
     train = ProceduralVideosDataset(400, "train", 0, 128, samples_per_clip=per_clip)
     batch = 8
-    best = run_dir / "checkpoints" / "best.ckpt"
 
     # the better of two runs each, as for classification: one run of 30 steps read 0.88 or 1.02 (12-17)
     def speed(framework: bool) -> float:
