@@ -19,11 +19,11 @@ def run_entry(
     script: str, *overrides: str, root: Path, check: bool = True, env: dict[str, str] | None = None
 ) -> subprocess.CompletedProcess:
     """`python <script> overrides...` with PROJECT_ROOT=root, so `outputs/` lands in the temp dir; `env`
-    adds to the environment (e.g. a scheduler's variables). Runs in a fork of a warm interpreter (zygote.py)
-    unless CVNETS_TESTS_COLD=1."""
+    adds to the environment (e.g. a scheduler's variables). On Linux it runs in a fork of a warm interpreter
+    (zygote.py) unless CVNETS_TESTS_COLD=1; elsewhere fork is missing (Windows) or unsafe (macOS)."""
     env = dict(os.environ, PROJECT_ROOT=str(root), PYTHONUNBUFFERED="1", **(env or {}))
     argv = [str(REPO_ROOT / script), *overrides]
-    if os.environ.get("CVNETS_TESTS_COLD") == "1":
+    if sys.platform != "linux" or os.environ.get("CVNETS_TESTS_COLD") == "1":
         proc = subprocess.run(
             [sys.executable, *argv], cwd=root, env=env, capture_output=True, text=True, timeout=TIMEOUT
         )
