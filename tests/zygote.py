@@ -1,7 +1,7 @@
 """A warm interpreter for the entry points under test: `python tests/zygote.py`, driven by helpers.run_entry.
 
 Starting train.py costs ~10 s of CPU before it reads its config, nearly all of it importing torch, Lightning,
-torchmetrics and torchvision; the suite starts the entry points ~100 times. This process imports those
+torchmetrics and torchvision; the suite starts the entry points ~90 times. This process imports those
 libraries once (never cvnets: the code under test is imported fresh by every run), then, for each request,
 forks a child that becomes `python <script> <args>` in the request's directory and environment: fd 0 from
 /dev/null, fds 1 and 2 to the request's files, `sys.argv` and `sys.path[0]` as the interpreter sets them,
@@ -12,7 +12,7 @@ torchmetrics starts; onnxruntime, which starts one too and imports in 0.1 s, is 
 Protocol, one JSON object per line: request {"argv", "cwd", "env", "stdout", "stderr", "timeout"} on
 stdin; reply {"returncode", "timed_out"} when the child has ended (returncode negative: killed by that
 signal, as subprocess says; past `timeout` seconds it is killed). Ends at end of input.
-CVNETS_TESTS_COLD=1 makes run_entry start plain interpreters instead.
+run_entry uses it on Linux only; CVNETS_TESTS_COLD=1 makes it start plain interpreters instead.
 """
 
 import atexit
@@ -34,10 +34,12 @@ def child(request: dict) -> int:
     for sig in (signal.SIGTERM, signal.SIGUSR1, signal.SIGHUP):
         signal.signal(sig, signal.SIG_DFL)
     signal.signal(signal.SIGINT, signal.default_int_handler)
-    null = os.open(os.devnull, os.O_RDONLY)
-    os.dup2(null, 0)
-    for fd, name in ((1, "stdout"), (2, "stderr")):
-        os.dup2(os.open(request[name], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644), fd)
+    write = os.O_WRONLY | os.O_CREAT | os.O_TRUNC
+    streams = ((0, os.devnull, os.O_RDONLY), (1, request["stdout"], write), (2, request["stderr"], write))
+    for fd, path, flags in streams:
+        opened = os.open(path, flags, 0o644)
+        os.dup2(opened, fd)
+        os.close(opened)
     # line-buffered: a run killed by a signal keeps what it printed
     sys.stdout = open(1, "w", buffering=1, closefd=False)  # noqa: SIM115
     sys.stderr = open(2, "w", buffering=1, closefd=False)  # noqa: SIM115
