@@ -18,7 +18,7 @@ from cvnets.errors import DataError
 from cvnets.metrics.flow import FlowMetrics
 from cvnets.models.flow import FlowNetS, PWCLite, _correlation, correlation, warp
 from cvnets.runtime import load_model
-from cvnets.runtime.flow import estimate, flow_to_color, read_flo, write_flo
+from cvnets.runtime.flow import estimate, flow_to_color, read_flo, rescaled_flow, write_flo
 from cvnets.tasks.flow import multiscale_loss
 
 CLEAN = FlowConfig(size=(64, 96), brightness=0, contrast=0, blur=0, noise=0)
@@ -128,6 +128,34 @@ def test_colour_wheel_direction_and_unknown_pixels():
     assert c[0, 0, 0] > 200 and c[0, 0, 2] < 100 and (c[0, 2] == 255).all() and (c[0, 3] == 0).all()
 
 
+def test_large_pairs_are_read_at_the_scale_their_motion_asks_for():
+    """A scene whose motion is a fixed share of the frame (`run` answers it at any size): large motion is
+    read at the training area, small motion again at full size, small frames and motion 0 as they are."""
+    seen = []
+
+    def scene(share):
+        def run(a, b):
+            seen.append(a.shape[1:])
+            flow = np.zeros((*a.shape[1:], 2), np.float32)
+            flow[..., 0] = share * a.shape[2]
+            return flow
+
+        return run
+
+    frames = np.random.default_rng(0).random((2, 3, 128, 256), dtype=np.float32)
+    fast = rescaled_flow(scene(0.25), *frames, train_size=(64, 64), motion=0.1)  # 64 px: 10x the 6.4 px
+    assert seen == [(45, 91)]  # read once, at the training area: sqrt(64 * 64 / (128 * 256)) = 0.354
+    assert fast.shape == (128, 256, 2) and np.allclose(fast[..., 0], 64, atol=1e-3)
+    assert np.all(fast[..., 1] == 0)
+    seen.clear()
+    slow = rescaled_flow(scene(0.02), *frames, train_size=(64, 64), motion=0.1)  # 5 px: fine at full size
+    assert seen == [(45, 91), (128, 256)] and np.allclose(slow[..., 0], 0.02 * 256)
+    seen.clear()
+    rescaled_flow(scene(0.25), *frames, train_size=(64, 64), motion=0.0)
+    rescaled_flow(scene(0.25), *frames[:, :, :64, :64], train_size=(64, 64), motion=0.1)
+    assert seen == [(128, 256), (64, 64)]
+
+
 # ----------------------------------------------------------------------------------------- model parts
 def test_correlation_equals_a_naive_loop_and_its_gradient():
     g = torch.Generator().manual_seed(0)
@@ -193,6 +221,7 @@ def test_metric_values_on_hand_made_fields():
 # ------------------------------------------------------------------------------------------ entry points
 DATA = ("task=flow", "data.image_size=[64,64]", "data.train.size=16", "data.val.size=4", "data.test.size=4")
 TINY = (*DATA, *SMOKE, "data.batch_size=4")
+TINY_LARGE = ("task=flow", "data.image_size=[96,128]", "data.test.size=2")  # 3x the training area
 
 
 @pytest.fixture(scope="module")
@@ -247,16 +276,24 @@ def test_make_dataset_eval_on_the_folder_and_predict(trained, tmp_path):
     folder_m = _eval(root, "folder", f"ckpt_path={run_dir}/model.onnx", base=on_folder)
     assert folder_m["epe"] > 0 and folder_m["epe_occ"] == folder_m["epe_occ"]  # masks were read
 
+    # Pairs larger than the training frames are rescaled the same way from the checkpoint and the graph.
+    large = tmp_path / "large"
+    run_entry("make_dataset.py", *TINY_LARGE, f"out={large}", "n=2", "split=test", root=root)
+    on_large = ("task=flow", "data=folder", f"data.root={large}")
+    by_ckpt = _eval(root, "large_ckpt", f"ckpt_path={run_dir}/checkpoints/best.ckpt", base=on_large)
+    by_onnx = _eval(root, "large_onnx", f"ckpt_path={run_dir}/model.onnx", base=on_large)
+    assert by_onnx["epe"] == pytest.approx(by_ckpt["epe"], abs=1e-3)
+
     # A pair given as two files, at a size that is not the model's multiple.
     a, b = folder / "00000_img1.png", folder / "00000_img2.png"
     for p in (a, b):
-        Image.open(p).resize((70, 50)).save(tmp_path / p.name)
+        Image.open(p).resize((140, 100)).save(tmp_path / p.name)  # 3.4x the training area: rescaled
     out = tmp_path / "pair"
     pair = f"input=[{tmp_path / a.name},{tmp_path / b.name}]"
     proc = run_entry("predict.py", f"ckpt_path={run_dir}/model.onnx", pair, f"hydra.run.dir={out}", root=root)
     assert "pairs/s" in proc.stdout
     flo = read_flo(out / "predictions" / "flow000001.flo")
-    assert flo.shape == (50, 70, 2) and (out / "predictions" / "flow000001.png").is_file()
+    assert flo.shape == (100, 140, 2) and (out / "predictions" / "flow000001.png").is_file()
     model = load_model(run_dir / "model.onnx")
     expected = estimate(model, Image.open(tmp_path / a.name), Image.open(tmp_path / b.name))["flow"]
     assert np.allclose(flo, expected, atol=1e-5)

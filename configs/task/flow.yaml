@@ -24,6 +24,10 @@ module:
   compile: false  # true: torch.compile the training/eval steps (Lightning's from_compiled); export stays eager
   loss: epe                  # multi-scale EPE on flow / 20; robust: (|du| + |dv| + 0.01)^0.4 for fine-tuning
   loss_weights: [0.005, 0.01, 0.02, 0.08, 0.32]  # finest to coarsest prediction (the papers' weights)
+  # Pairs larger than the training frames: read first at the training area, then again at the scale that
+  # puts their 95th-percentile motion at this fraction of the training width (never above full size);
+  # eval.py and the runtime alike (cvnets.runtime.flow.rescaled_flow). 0: always at full size.
+  rescale_motion: 0.1
   channels_last: true
   optimizer:
     _target_: torch.optim.AdamW

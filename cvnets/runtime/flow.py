@@ -8,11 +8,14 @@
         result = estimator.apply(frame)              # None for the first frame
 
 Frames of any size are padded (edge replication) to the graph's size multiple and the flow cropped back.
+A pair larger than the frames the model was trained on is read at the scale its motion asks for
+(`rescaled_flow`, the same code in eval.py), since a network trained on motions of a few dozen pixels
+misreads the larger ones that come with larger frames.
 `.flo` (Middlebury) I/O lives here, numpy only, and the training data readers use it too.
 """
 
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +27,8 @@ from cvnets.runtime.images import ImageLike, pad_to_multiple, rgb_frame
 from cvnets.runtime.metadata import PREFIX, ModelInfo
 
 INPUTS = ("image1", "image2")
+RESCALE_KEY = PREFIX + "rescale_motion"  # metadata: `rescaled_flow`'s motion (fraction of the training width)
+SNAP = 1.15  # a second reading only where it is at least 15% larger than the first
 OUTPUTS = ("flow",)
 FLO_MAGIC = 202021.25  # "PIEH" read as a little-endian float32
 UNKNOWN_FLOW = 1e9  # Middlebury: |u| or |v| at least this marks a pixel without ground truth
@@ -123,21 +128,80 @@ def as_array(image: ImageLike) -> np.ndarray:
     return rgb_frame(image).transpose(2, 0, 1).astype(np.float32) * np.float32(1 / 255)
 
 
-def estimate(model: Any, image1: ImageLike, image2: ImageLike) -> dict[str, Any]:
-    """The flow from `image1` to `image2` (same size): `flow` float32 (H, W, 2) in pixels, and magnitudes."""
+def estimate(
+    model: Any, image1: ImageLike, image2: ImageLike, rescale_motion: float | None = None
+) -> dict[str, Any]:
+    """The flow from `image1` to `image2` (same size): `flow` float32 (H, W, 2) in pixels, and magnitudes.
+    `rescale_motion`: `rescaled_flow`'s motion, None for the model's own (its metadata), 0 for full size."""
     a, b = as_array(image1), as_array(image2)
     if a.shape != b.shape:
         raise CvnetsError(f"the two frames differ in size: {a.shape[1:]} and {b.shape[1:]}")
-    return _run(model, a, b)
+    return _run(model, a, b, rescale_motion)
 
 
-def _run(model: Any, a: np.ndarray, b: np.ndarray) -> dict[str, Any]:
-    h, w = a.shape[1:]
-    m = model.info.size_multiple or 1
-    feed = {name: pad_to_multiple(x, m)[None] for name, x in zip(INPUTS, (a, b), strict=True)}
-    flow = np.ascontiguousarray(model.run(feed)["flow"][0, :, :h, :w].transpose(1, 2, 0))
+def _run(model: Any, a: np.ndarray, b: np.ndarray, motion: float | None = None) -> dict[str, Any]:
+    def run(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+        h, w = x.shape[1:]
+        m = model.info.size_multiple or 1
+        feed = {name: pad_to_multiple(z, m)[None] for name, z in zip(INPUTS, (x, y), strict=True)}
+        return np.ascontiguousarray(model.run(feed)["flow"][0, :, :h, :w].transpose(1, 2, 0))
+
+    if motion is None:
+        motion = float(model.info.props.get(RESCALE_KEY, 0))
+    flow = rescaled_flow(run, a, b, model.info.input_size, motion)
     magnitude = np.hypot(flow[..., 0], flow[..., 1])
     return {"flow": flow, "mean_magnitude": float(magnitude.mean()), "max_magnitude": float(magnitude.max())}
+
+
+def rescaled_flow(
+    run: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    a: np.ndarray,
+    b: np.ndarray,
+    train_size: tuple[int, int],
+    motion: float,
+) -> np.ndarray:
+    """Flow (H, W, 2) in pixels of the pair `a`, `b` (float32 (3, H, W)), read at the scale its motion
+    asks for.
+
+    `run(x, y)` is the network on one pair at its own size. A pair of at most the training frames' area
+    (`train_size` (H, W)), or `motion` 0, is read as it is. A larger one is read first at the training
+    area; if its 95th-percentile motion, at a scale s, would be `motion` x the training width (the
+    generator's motions are fractions of the width), and s is at least 15% above the first reading's, it
+    is read again at s (never above full size). Frames are resized with PIL's bilinear filter (widened when
+    shrinking), the flow back with it and its vectors multiplied by the size ratio. Large motions in large
+    frames are then read where the model was trained to see them, small ones at full detail (measured in
+    docs/BENCHMARKS.md, optical flow); the same idea as RIFE's half-resolution flow for UHD video.
+    """
+    if not rescales(a.shape[1:], train_size, motion):
+        return run(a, b)
+    h, w = a.shape[1:]
+    first = float(np.sqrt(train_size[0] * train_size[1] / (h * w)))
+    flow = _at_scale(run, a, b, first)
+    p95 = float(np.percentile(np.hypot(flow[..., 0], flow[..., 1]), 95))
+    scale = min(1.0, motion * train_size[1] / max(p95, 1e-6))
+    return _at_scale(run, a, b, scale) if scale >= first * SNAP else flow
+
+
+def rescales(size: tuple[int, int], train_size: tuple[int, int], motion: float) -> bool:
+    """Whether `rescaled_flow` reads a pair of `size` (H, W) at another scale than its own."""
+    return motion > 0 and size[0] * size[1] > train_size[0] * train_size[1]
+
+
+def _at_scale(run: Callable, a: np.ndarray, b: np.ndarray, scale: float) -> np.ndarray:
+    h, w = a.shape[1:]
+    sh, sw = max(1, round(h * scale)), max(1, round(w * scale))
+    if (sh, sw) == (h, w):
+        return run(a, b)
+    flow = _resize(run(_resize(a, sh, sw), _resize(b, sh, sw)).transpose(2, 0, 1), h, w)
+    flow[0] *= w / sw
+    flow[1] *= h / sh
+    return np.ascontiguousarray(flow.transpose(1, 2, 0))
+
+
+def _resize(x: np.ndarray, h: int, w: int) -> np.ndarray:
+    """float32 (C, H, W) -> (C, h, w), each channel with PIL's bilinear filter."""
+    channels = (Image.fromarray(np.ascontiguousarray(c, np.float32)) for c in x)
+    return np.stack([np.asarray(c.resize((w, h), Image.BILINEAR)) for c in channels])
 
 
 class FlowStream:

@@ -1,6 +1,7 @@
 """Optical flow: PWC-Net-lite or FlowNetS on (image1, image2), multi-scale EPE loss, EPE metrics, and the
 classical methods (OpenCV DIS, Farneback) scored by the very same code (`eval.py method=...`)."""
 
+import json
 import time
 from pathlib import Path
 from typing import Any
@@ -16,6 +17,7 @@ from cvnets.errors import ConfigError, CvnetsError
 from cvnets.metrics.flow import FlowMetrics
 from cvnets.models import Normalize
 from cvnets.models.flow import FLOW_SCALE, FlowNetwork
+from cvnets.runtime.flow import RESCALE_KEY, rescaled_flow, rescales
 from cvnets.tasks.base import ExportSpec, VisionTask, resized_examples
 from cvnets.visualize import flow_panel, save_png
 
@@ -66,7 +68,9 @@ def multiscale_loss(
 
 class FlowTask(VisionTask):
     """Headline `epe` (lower is better). Frames of any size are padded (edge) to the network's multiple
-    and the flow cropped back. With `use_method(name)` a classical method replaces the network."""
+    and the flow cropped back; pairs larger than the training frames are read at the scale their motion
+    asks for (`rescale_motion`, cvnets.runtime.flow.rescaled_flow). With `use_method(name)` a classical
+    method replaces the network."""
 
     task_name = "flow"
 
@@ -75,9 +79,12 @@ class FlowTask(VisionTask):
         *args: Any,
         loss: str = "epe",
         loss_weights: list[float] = (0.005, 0.01, 0.02, 0.08, 0.32),
+        rescale_motion: float = 0.1,
         **kwargs: Any,
     ) -> None:
         super().__init__(*args, **kwargs)
+        if not rescale_motion >= 0:
+            raise ConfigError(f"module.rescale_motion must be >= 0 (0: full size), got {rescale_motion!r}")
         if loss not in LOSSES:
             raise ConfigError(f"module.loss must be one of {list(LOSSES)}, got {loss!r}")
         if not loss_weights or any(w < 0 for w in loss_weights):
@@ -105,8 +112,28 @@ class FlowTask(VisionTask):
         pad = (0, -w % m, 0, -h % m)
         return [F.pad(x, pad, mode="replicate") for x in images] if any(pad) else list(images)
 
+    @property
+    def rescale(self) -> tuple[tuple[int, int], float]:
+        """(training frame size, motion) for `rescaled_flow`: the task's own, or an ONNX file's metadata."""
+        if isinstance(self.net, FlowNetwork):
+            return tuple(self.hparams.image_size), float(self.hparams.rescale_motion)
+        meta = getattr(self.net, "metadata", {})
+        return tuple(json.loads(meta["cvnets.input_size"])), float(meta.get(RESCALE_KEY, 0))
+
     def forward(self, image1: torch.Tensor, image2: torch.Tensor) -> torch.Tensor:
         """Flow (N, 2, H, W) in pixels for frames of any size."""
+        if not rescales(image1.shape[-2:], *self.rescale):
+            return self._native(image1, image2)
+
+        def run(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+            pair = (torch.from_numpy(x)[None].to(image1.device) for x in (a, b))
+            return self._native(*pair)[0].permute(1, 2, 0).cpu().numpy()
+
+        frames = (x.float().cpu().numpy() for x in (image1, image2))
+        flows = [rescaled_flow(run, a, b, *self.rescale) for a, b in zip(*frames, strict=True)]
+        return torch.from_numpy(np.stack(flows)).permute(0, 3, 1, 2).to(image1.device)
+
+    def _native(self, image1: torch.Tensor, image2: torch.Tensor) -> torch.Tensor:
         h, w = image1.shape[-2:]
         a, b = self._pad(image1, image2)
         return self.net(a, b)[..., :h, :w].float()
@@ -136,6 +163,8 @@ class FlowTask(VisionTask):
             a, b = self._pad(image1, image2)
             preds = self.net.predictions(a, b)
             pred = self.net.to_pixels(preds[0])[..., :h, :w]
+            if rescales((h, w), *self.rescale):  # eval on larger frames: read as the runtime reads them
+                pred = self(image1, image2)
             pad = (0, a.shape[-1] - w, 0, a.shape[-2] - h)
             loss = multiscale_loss(
                 preds,
@@ -181,6 +210,7 @@ class FlowTask(VisionTask):
     def base_metadata(self) -> dict[str, str]:
         meta = super().base_metadata()
         meta["cvnets.size_multiple"] = str(self.size_multiple)
+        meta[RESCALE_KEY] = str(float(self.hparams.rescale_motion))
         return meta
 
     def export_examples(self, inputs: tuple[torch.Tensor, ...]) -> list[tuple[torch.Tensor, ...]]:
