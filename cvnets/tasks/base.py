@@ -57,9 +57,9 @@ class ExportSpec:
 class VisionTask(L.LightningModule):
     """A network `Normalize -> model` built from plain data, so hparams load with `weights_only=True`.
 
-    Subclasses define `step(batch, stage)` returning the loss, their metrics, `export_spec` and
-    `save_pictures`. Metrics are logged as `<stage>/<name>`; the task's config names the headline one,
-    which selects checkpoints.
+    Subclasses define `step(batch, stage)` returning the loss, their metrics (`log_epoch` logs those
+    computed once per evaluation epoch), `export_spec` and `save_pictures`. Metrics are logged as
+    `<stage>/<name>`; the task's config names the headline one, which selects checkpoints.
     """
 
     task_name: str = ""
@@ -173,6 +173,16 @@ class VisionTask(L.LightningModule):
 
     def test_step(self, batch: Any, batch_idx: int) -> None:
         self.step(batch, "test")
+
+    def log_epoch(self, stage: str) -> None:
+        """Log what the task computes once per evaluation epoch (`stage` "val" or "test"): metrics that
+        are not per-step means, computed here, where they sync across processes."""
+
+    def on_validation_epoch_end(self) -> None:
+        self.log_epoch("val")
+
+    def on_test_epoch_end(self) -> None:
+        self.log_epoch("test")
 
     def configure_optimizers(self) -> Any:
         opt_cfg = dict(self.hparams.optimizer, _partial_=True)

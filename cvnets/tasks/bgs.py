@@ -256,7 +256,7 @@ class BackgroundSubtractionTask(VisionTask):
     def on_test_epoch_start(self) -> None:
         self._start("test")
 
-    def _log_epoch(self, stage: str) -> None:
+    def log_epoch(self, stage: str) -> None:
         values = self.metric.compute()
         for name, value in values.items():
             if stage == "val" and name.startswith("f_measure_"):
@@ -265,12 +265,6 @@ class BackgroundSubtractionTask(VisionTask):
         if stage == "test" and self._timing[1] > 0:
             self.log("test/fps", self._timing[0] / self._timing[1])
         self.metric = None
-
-    def on_validation_epoch_end(self) -> None:
-        self._log_epoch("val")
-
-    def on_test_epoch_end(self) -> None:
-        self._log_epoch("test")
 
     # ------------------------------------------------------------------------------------------- export
     def base_metadata(self) -> dict[str, str]:

@@ -200,7 +200,7 @@ class DetectionTask(VisionTask):
             self.map[f"{stage}_"].update(*_in_image_coordinates(dets, counts, targets))
         return loss
 
-    def _log_epoch(self, stage: str) -> None:
+    def log_epoch(self, stage: str) -> None:
         metric = self.map[f"{stage}_"]
         result = metric.compute()
         for key in COCO_KEYS:
@@ -216,12 +216,6 @@ class DetectionTask(VisionTask):
                 self.class_names[int(c)]: (recall, precision[:, k]) for k, c in enumerate(classes)
             }
         metric.reset()
-
-    def on_validation_epoch_end(self) -> None:
-        self._log_epoch("val")
-
-    def on_test_epoch_end(self) -> None:
-        self._log_epoch("test")
 
     def export_spec(self, examples: list[torch.Tensor]) -> ExportSpec:
         model = self.net[1]

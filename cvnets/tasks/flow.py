@@ -193,18 +193,12 @@ class FlowTask(VisionTask):
 
     on_validation_epoch_start = on_test_epoch_start = _start
 
-    def _log_epoch(self, stage: str) -> None:
+    def log_epoch(self, stage: str) -> None:
         for name, value in self.metric.compute().items():
             self.log(f"{stage}/{name}", float(value), prog_bar=name == "epe")
         if stage == "test" and self._timing[1] > 0:
             self.log("test/pairs_per_second", self._timing[0] / self._timing[1])
         self.metric = None
-
-    def on_validation_epoch_end(self) -> None:
-        self._log_epoch("val")
-
-    def on_test_epoch_end(self) -> None:
-        self._log_epoch("test")
 
     # ------------------------------------------------------------------------------------------- export
     def base_metadata(self) -> dict[str, str]:

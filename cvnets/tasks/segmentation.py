@@ -74,7 +74,7 @@ class SegmentationTask(VisionTask):
             self.iou[f"{stage}_"].update(logits.argmax(1), y)
         return loss
 
-    def _log_epoch(self, stage: str) -> None:
+    def log_epoch(self, stage: str) -> None:
         metric = self.iou[f"{stage}_"]
         iou = metric.compute()  # synced across processes; `confmat` below is then the pooled matrix
         confmat = metric.confmat
@@ -84,12 +84,6 @@ class SegmentationTask(VisionTask):
             for name, value in zip(self.class_names, iou, strict=True):
                 self.log(f"test/iou_{name}", value)
         metric.reset()
-
-    def on_validation_epoch_end(self) -> None:
-        self._log_epoch("val")
-
-    def on_test_epoch_end(self) -> None:
-        self._log_epoch("test")
 
     def export_examples(self, images: torch.Tensor) -> list[torch.Tensor]:
         """Batch 1 at the training size and batch 3 at another size, both multiples of what the net needs."""
