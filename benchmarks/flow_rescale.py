@@ -7,7 +7,8 @@ One exported flow model on pairs larger than its training frames, each read at f
 beside them: scikit-image's real stereo pair at full, 1/2 and 1/4 size (bench extra: scikit-image), and
 procedural test pairs at 1x, 1.5x and 2x the training width with the default motions (a fraction of the
 width, so larger frames move more pixels) and with smaller ones (as many pixels as in training, half as
-many, and Middlebury-like motions of at most ~16 px at 640x480), where reading at full size should win.
+many, and Middlebury-like motions of at most ~16 px at 640x480), where reading at full size should win,
+and KITTI-shaped road frames (1248x384) with motions up to 100 and 37 px.
 """
 
 import sys
@@ -43,8 +44,16 @@ def cases():
     except ImportError:
         print("scikit-image missing (pip install -e .[bench]): the real pair is skipped", file=sys.stderr)
     h0, w0 = SIZE
-    for factor, share in ((1, 1), (1.5, 1), (2, 1), (2, 0.5), (2, 0.25), (640 / w0, 1 / 6)):
-        hw = (round(h0 * factor / 16) * 16, round(w0 * factor / 16) * 16)
+    grid = lambda f: (round(h0 * f / 16) * 16, round(w0 * f / 16) * 16)  # noqa: E731
+    road = (384, 1248)  # KITTI's frame shape, 1242x375, on the 16-px grid
+    for hw, share in (
+        *((grid(f), 1) for f in (1, 1.5, 2)),
+        (grid(2), 0.5),
+        (grid(2), 0.25),
+        (grid(640 / w0), 1 / 6),
+        (road, 0.08 / DATA["flow"]["max_motion"]),
+        (road, 0.03 / DATA["flow"]["max_motion"]),
+    ):
         motion = DATA["flow"]["max_motion"] * share
         flow_cfg = dict(DATA["flow"], max_motion=motion)
         ds = ProceduralFlowDataset(PAIRS, "test", seed=42, image_size=hw, flow=flow_cfg)
