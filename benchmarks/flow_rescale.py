@@ -44,7 +44,10 @@ def cases():
     except ImportError:
         print("scikit-image missing (pip install -e .[bench]): the real pair is skipped", file=sys.stderr)
     h0, w0 = SIZE
-    grid = lambda f: (round(h0 * f / 16) * 16, round(w0 * f / 16) * 16)  # noqa: E731
+
+    def grid(f: float) -> tuple[int, int]:  # f x the training size, on the 16-px grid
+        return round(h0 * f / 16) * 16, round(w0 * f / 16) * 16
+
     road = (384, 1248)  # KITTI's frame shape, 1242x375, on the 16-px grid
     for hw, share in (
         *((grid(f), 1) for f in (1, 1.5, 2)),

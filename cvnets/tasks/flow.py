@@ -1,7 +1,6 @@
 """Optical flow: PWC-Net-lite or FlowNetS on (image1, image2), multi-scale EPE loss, EPE metrics, and the
 classical methods (OpenCV DIS, Farneback) scored by the very same code (`eval.py method=...`)."""
 
-import json
 import time
 from pathlib import Path
 from typing import Any
@@ -114,15 +113,17 @@ class FlowTask(VisionTask):
 
     @property
     def rescale(self) -> tuple[tuple[int, int], float]:
-        """(training frame size, motion) for `rescaled_flow`: the task's own, or an ONNX file's metadata."""
+        """(training frame size, motion) for `rescaled_flow`; an ONNX file's motion is its metadata's."""
         if isinstance(self.net, FlowNetwork):
-            return tuple(self.hparams.image_size), float(self.hparams.rescale_motion)
-        meta = getattr(self.net, "metadata", {})
-        return tuple(json.loads(meta["cvnets.input_size"])), float(meta.get(RESCALE_KEY, 0))
+            motion = self.hparams.rescale_motion
+        else:
+            motion = getattr(self.net, "metadata", {}).get(RESCALE_KEY, 0)
+        return tuple(self.hparams.image_size), float(motion)
 
     def forward(self, image1: torch.Tensor, image2: torch.Tensor) -> torch.Tensor:
         """Flow (N, 2, H, W) in pixels for frames of any size."""
-        if not rescales(image1.shape[-2:], *self.rescale):
+        size, motion = self.rescale
+        if not rescales(image1.shape[-2:], size, motion):
             return self._native(image1, image2)
 
         def run(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -130,7 +131,7 @@ class FlowTask(VisionTask):
             return self._native(*pair)[0].permute(1, 2, 0).cpu().numpy()
 
         frames = (x.float().cpu().numpy() for x in (image1, image2))
-        flows = [rescaled_flow(run, a, b, *self.rescale) for a, b in zip(*frames, strict=True)]
+        flows = [rescaled_flow(run, a, b, size, motion) for a, b in zip(*frames, strict=True)]
         return torch.from_numpy(np.stack(flows)).permute(0, 3, 1, 2).to(image1.device)
 
     def _native(self, image1: torch.Tensor, image2: torch.Tensor) -> torch.Tensor:
