@@ -177,6 +177,19 @@ def test_correlation_equals_a_naive_loop_and_its_gradient():
     assert torch.allclose(a.grad, a2.grad, atol=1e-5) and torch.allclose(b.grad, b2.grad, atol=1e-5)
 
 
+def test_the_cosine_cost_volume_peaks_at_the_match_where_the_dot_product_need_not():
+    g = torch.Generator().manual_seed(0)
+    # Features whose length varies from pixel to pixel, as after a LeakyReLU.
+    f = torch.randn(1, 8, 12, 12, generator=g) * torch.rand(1, 1, 12, 12, generator=g) * 3
+    centre = 12  # (dy, dx) = (0, 0) for d = 2
+    cosine, dot = PWCLite(max_displacement=2, cosine=True), PWCLite(max_displacement=2, cosine=False)
+    cos = cosine.cost(f, f)
+    assert (cos.argmax(1) == centre).all() and torch.allclose(cos[:, centre], torch.ones(1, 12, 12))
+    assert cos.abs().max() <= 1 + 1e-5
+    # The same identical frames by mean dot products: the peak moves to longer neighbours.
+    assert (dot.cost(f, f).argmax(1) != centre).float().mean() > 0.2
+
+
 def test_warp_by_a_whole_pixel_shift_and_zero_outside():
     x = torch.arange(20.0).view(1, 1, 4, 5)
     flow = torch.zeros(1, 2, 4, 5)

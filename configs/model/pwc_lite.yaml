@@ -6,3 +6,4 @@ max_displacement: 4              # cost volume radius, in pixels of its level
 context: [64, 64, 48, 32]        # dilated context network at 1/4 (dilations 1, 2, 4, 8)
 soft_argmax: 20.0               # initial sharpness of the soft-argmax match read from each cost volume (0: off)
 norm: true                       # BatchNorm after each conv: trains at a 3x higher learning rate
+cosine: true                     # cost volume of cosine similarities, not PWC-Net's dot products (peaks at the match)

@@ -112,7 +112,14 @@ class PWCLite(nn.Module):
     """PWC-Net, small: a shared feature pyramid (1/2 .. 1/2^levels), at each level from the coarsest to
     1/4 the second frame's features warped by the upsampled coarser flow, a cost volume of radius
     `max_displacement`, and a decoder that predicts a residual flow; a dilated context network refines the
-    1/4 flow (Sun et al. 2018, with lighter decoders and fewer channels)."""
+    1/4 flow (Sun et al. 2018, with lighter decoders and fewer channels).
+
+    `cosine`: the cost volume holds cosine similarities (both frames' features L2-normalized per pixel)
+    instead of PWC-Net's mean dot product. A dot product is largest where the second frame's feature is
+    *long*, not where it matches, so for two identical frames its peak can sit off zero displacement and
+    the soft-argmax reads a motion that is not there; a cosine peaks at the match (1 for identical
+    features, Cauchy-Schwarz). The decoders can learn to undo the dot product's bias, but not in the few
+    thousand steps a CPU affords (docs/BENCHMARKS.md, optical flow)."""
 
     def __init__(
         self,
@@ -122,9 +129,11 @@ class PWCLite(nn.Module):
         context: tuple[int, ...] = (64, 64, 48, 32),
         soft_argmax: float = 20.0,
         norm: bool = False,
+        cosine: bool = False,
         in_channels: int = 3,
     ) -> None:
         super().__init__()
+        self.cosine = cosine
         channels = tuple(channels)
         if len(channels) < 3:
             raise ValueError(f"PWCLite needs at least 3 pyramid levels (channels), got {channels}")
@@ -170,6 +179,12 @@ class PWCLite(nn.Module):
             out.append(x)
         return out
 
+    def cost(self, f1: torch.Tensor, f2: torch.Tensor) -> torch.Tensor:
+        """The cost volume (N, (2d+1)^2, h, w) of one level: cosines, or mean dot products."""
+        if self.cosine:  # correlation takes the mean over channels: x C gives the cosine
+            return correlation(F.normalize(f1, dim=1), F.normalize(f2, dim=1), self.d) * f1.shape[1]
+        return correlation(f1, f2, self.d)
+
     def forward(self, image1: torch.Tensor, image2: torch.Tensor) -> list[torch.Tensor]:
         n = image1.shape[0]
         feats = self._features(torch.cat([image1, image2], 0))  # one pass over both frames
@@ -184,7 +199,7 @@ class PWCLite(nn.Module):
             else:
                 flow = upsample_flow(flow, 2)
                 warped = warp(f2, flow * (FLOW_SCALE / 2 ** (i + 1)))
-            raw = correlation(f1, warped, self.d)
+            raw = self.cost(f1, warped)
             if self.use_soft_argmax:  # the best match under the cost volume, a flow from the first step
                 weights = torch.softmax(raw * self.log_sharpness[i - 1].exp(), 1)
                 match = (weights.unsqueeze(1) * self.offsets).sum(2)  # (N, 2, h, w) in level pixels
