@@ -52,17 +52,6 @@ def test_pairs_are_deterministic_and_move():
     assert x1.shape == (3, 96, 128) and flow.shape == (2, 96, 128) and valid.all() and has_occ
 
 
-def test_a_still_background_does_not_move_and_objects_still_do():
-    still = FlowConfig(size=(64, 96), still_background=1.0)
-    for i in range(3):
-        p, q = flow_pair(0, "test", i, still), flow_pair(0, "test", i, FlowConfig(size=(64, 96)))
-        moving = np.hypot(*p.flow.transpose(2, 0, 1)) > 0
-        assert 0 < moving.mean() < 1, i  # the objects move, the background around them does not
-        assert np.hypot(*q.flow.transpose(2, 0, 1)).min() > 0, i  # by default the camera moves too
-    with pytest.raises(ValueError, match="still_background"):
-        FlowConfig(still_background=1.5)
-
-
 # ---------------------------------------------------------------------------------------------- files
 def test_flo_round_trip_and_errors(tmp_path):
     flow = np.random.default_rng(0).normal(0, 5, (7, 9, 2)).astype(np.float32)

@@ -17,7 +17,6 @@ flow:  # cvnets.data.synthetic.flow.FlowConfig
   max_motion: 0.15      # largest translation, fraction of the width
   large_motion: 0.1     # share of layers moving up to 2 x max_motion
   background_motion: 0.5
-  still_background: 0.0  # chance of a background that does not move (a fixed camera)
   max_rotation: 10.0    # degrees
   max_zoom: 0.1
   max_shear: 0.05

@@ -41,7 +41,6 @@ class FlowConfig:
     max_motion: float = 0.15  # largest translation of a layer, fraction of the width
     large_motion: float = 0.1  # share of layers whose translation reaches up to 2 * max_motion
     background_motion: float = 0.5  # the background's translation range relative to the objects'
-    still_background: float = 0.0  # chance that the background does not move at all (a fixed camera)
     max_rotation: float = 10.0  # degrees, objects (the background: a quarter of it)
     max_zoom: float = 0.1  # scale change 1 +- this, objects (the background: half of it)
     max_shear: float = 0.05
@@ -68,8 +67,10 @@ class FlowConfig:
             raise ValueError(
                 f"max_motion must be in [0, 0.5] (a fraction of the width), got {self.max_motion}"
             )
-        shares = ("large_motion", "background_motion", "still_background", "max_zoom", "max_shear", "thin")
-        for name in (*shares, "brightness", "contrast", "blur", "noise", "texture_strength", "detail"):
+        for name in ("large_motion", "background_motion", "max_zoom", "max_shear", "thin", "brightness"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
+        for name in ("contrast", "blur", "noise", "texture_strength", "detail"):
             if not 0 <= getattr(self, name) <= 1:
                 raise ValueError(f"{name} must be in [0, 1], got {getattr(self, name)}")
         if not 0 <= self.max_rotation <= 90:
@@ -180,8 +181,6 @@ def _plan(cfg: FlowConfig, rng: np.random.Generator) -> list[_Layer]:
         specs.append(spec)
         detail = cfg.detail * rng.uniform(0.0, 1.0)
         layers.append(_object_layer(spec, _affine(rng, cfg, spec.center, 1.0, 1.0), rng, detail))
-    if cfg.still_background > 0 and rng.random() < cfg.still_background:  # drawn last: 0 keeps the pairs
-        layers[0] = dataclasses.replace(layers[0], motion=np.eye(2, 3))
     return layers
 
 
