@@ -151,6 +151,9 @@ def test_network_input_cues_tell_a_shadow_from_an_object():
     assert torch.allclose(signed, 4 * (frame - bg)[0])  # the colour of the change, not only its size
     assert (difference > 0.5).all()
     assert distortion[0].abs().max() < 1e-2 and (distortion[1] > 0.5).all()
+    cl = [t.contiguous(memory_format=torch.channels_last) for t in (frame, bg, bg)]  # as training feeds them
+    x_cl = stacked(*cl)
+    assert x_cl.is_contiguous(memory_format=torch.channels_last) and torch.equal(x_cl, x)
 
 
 def test_envelope_channel_forgives_a_camera_shake_of_up_to_the_radius():

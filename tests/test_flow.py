@@ -175,6 +175,14 @@ def test_correlation_equals_a_naive_loop_and_its_gradient():
     a2, b2 = f1.clone().requires_grad_(), f2.clone().requires_grad_()
     (_correlation(a2, torch.nn.functional.pad(b2, (d,) * 4), d) * weights).sum().backward()  # autograd's
     assert torch.allclose(a.grad, a2.grad, atol=1e-5) and torch.allclose(b.grad, b2.grad, atol=1e-5)
+    # Training mixes memory formats (channels_last features, an NCHW warped frame): same values and gradients.
+    a3 = f1.clone().contiguous(memory_format=torch.channels_last).requires_grad_()
+    b3 = f2.clone().requires_grad_()
+    cost = correlation(a3, b3, d)
+    assert cost.is_contiguous(memory_format=torch.channels_last)
+    assert torch.allclose(cost, naive, atol=1e-6)
+    (cost * weights).sum().backward()
+    assert torch.allclose(a3.grad, a2.grad, atol=1e-5) and torch.allclose(b3.grad, b2.grad, atol=1e-5)
 
 
 def test_the_cosine_cost_volume_peaks_at_the_match_where_the_dot_product_need_not():

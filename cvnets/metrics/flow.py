@@ -18,11 +18,17 @@ BY_OCCLUSION = ("epe_occ", "epe_noc")
 def per_image(pred: Tensor, target: Tensor, valid: Tensor) -> dict[str, Tensor]:
     """(N,) values of PER_IMAGE for flows (N, 2, H, W) over `valid` (N, H, W); NaN for an image without
     valid pixels."""
-    return _per_image(_epe(pred, target), torch.linalg.vector_norm(target.double(), dim=1), valid)
+    return _per_image(_epe(pred, target), length(target.double()), valid)
+
+
+def length(flow: Tensor) -> Tensor:
+    """(N, 2, H, W) -> (N, H, W) Euclidean length of each vector. The hypot of the two planes: on CPU,
+    torch.linalg.vector_norm over dim 1 of an NCHW tensor is 20-40x slower (a strided reduction of two)."""
+    return torch.hypot(flow[:, 0], flow[:, 1])
 
 
 def _epe(pred: Tensor, target: Tensor) -> Tensor:
-    return torch.linalg.vector_norm(pred.double() - target.double(), dim=1)
+    return length(pred.double() - target.double())
 
 
 def _per_image(epe: Tensor, magnitude: Tensor, valid: Tensor) -> dict[str, Tensor]:
@@ -73,7 +79,7 @@ class FlowMetrics(Metric):
         valid = valid.bool()
         scored = valid.flatten(1).any(1)  # images without ground truth are not averaged in
         epe = _epe(pred, target)  # one EPE map serves every value, occluded and not
-        values = _per_image(epe, torch.linalg.vector_norm(target.double(), dim=1), valid)
+        values = _per_image(epe, length(target.double()), valid)
         for name in PER_IMAGE:
             getattr(self, f"{name}_sum").add_(values[name][scored].sum())
         self.images_count.add_(scored.sum())

@@ -47,10 +47,19 @@ def correlation(f1: torch.Tensor, f2: torch.Tensor, max_displacement: int) -> to
     Shifted slices of the zero-padded f2. Training runs them in `_Correlation`, whose backward accumulates
     into one buffer (3x faster than autograd's per-slice gradients on CPU); export traces the plain loop.
     """
-    f1, f2 = f1.float(), f2.float()
+    # One memory format for both: the warped f2 comes out of grid_sample as NCHW while f1 is channels_last
+    # in training, and every shifted product of mixed formats is strided (a training step 1.4x slower).
+    fmt = torch.channels_last if _is_channels_last(f1) else torch.contiguous_format
+    f1, f2 = f1.float().contiguous(memory_format=fmt), f2.float().contiguous(memory_format=fmt)
     if torch.onnx.is_in_onnx_export() or not (f1.requires_grad or f2.requires_grad):
-        return _correlation(f1, F.pad(f2, (max_displacement,) * 4), max_displacement)
-    return _Correlation.apply(f1, f2, max_displacement)
+        cost = _correlation(f1, F.pad(f2, (max_displacement,) * 4), max_displacement)
+    else:
+        cost = _Correlation.apply(f1, f2, max_displacement)
+    return cost.contiguous(memory_format=fmt)  # concatenated one-channel slices come out NCHW
+
+
+def _is_channels_last(x: torch.Tensor) -> bool:
+    return x.dim() == 4 and x.is_contiguous(memory_format=torch.channels_last) and not x.is_contiguous()
 
 
 def _correlation(f1: torch.Tensor, padded: torch.Tensor, d: int) -> torch.Tensor:

@@ -98,6 +98,10 @@ class StackedInputs(nn.Module):
             hi = box_max(torch.maximum(empty, recent), self.radius)
             lo = -box_max(-torch.minimum(empty, recent), self.radius)
             parts.append(4 * (F.relu(frame - hi) + F.relu(lo - frame)).amax(1, keepdim=True))
+        if frame.is_contiguous(memory_format=torch.channels_last) and not frame.is_contiguous():
+            # concatenated as NHWC: a cat over dim 1 with one-channel parts comes out NCHW, and the first
+            # conv converted it to channels_last twice (forward and backward), 10% of a training step
+            return self.net(torch.cat([p.permute(0, 2, 3, 1) for p in parts], 3).permute(0, 3, 1, 2))
         return self.net(torch.cat(parts, 1))
 
 

@@ -13,7 +13,7 @@ from torch import nn
 
 from cvnets.classical.flow import make_method
 from cvnets.errors import ConfigError, CvnetsError
-from cvnets.metrics.flow import FlowMetrics
+from cvnets.metrics.flow import FlowMetrics, length
 from cvnets.models import Normalize
 from cvnets.models.flow import FLOW_SCALE, FlowNetwork
 from cvnets.runtime.flow import RESCALE_KEY, rescaled_flow, rescales
@@ -184,7 +184,7 @@ class FlowTask(VisionTask):
         self.log_loss(stage, loss, n)
         if stage == "train":
             with torch.no_grad():
-                epe = torch.linalg.vector_norm(pred.float() - flow, dim=1)[valid].mean()
+                epe = length(pred.float() - flow)[valid].mean()
             self.log("train/epe", epe, on_step=True, on_epoch=False, prog_bar=True, batch_size=n)
         return loss
 
