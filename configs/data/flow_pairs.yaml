@@ -29,7 +29,7 @@ flow:  # cvnets.data.synthetic.flow.FlowConfig
 train:
   _target_: cvnets.data.flow.ProceduralFlowDataset
   split: train
-  size: 14000  # about 18 minutes on 2 cores at this size (the <= 20 minute default run)
+  size: 14000  # 16 minutes on 2 AMX cores in bf16 (the <= 20 minute bar), 34 in fp32 on an AVX2-only CPU
   seed: ${seed}
   image_size: ${data.image_size}
   flow: ${data.flow}
