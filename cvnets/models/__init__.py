@@ -18,6 +18,12 @@ class Normalize(nn.Module):
         return (x - self.mean) / self.std
 
 
+def is_channels_last(x: torch.Tensor) -> bool:
+    """Whether a 4-D tensor is laid out NHWC (and not also NCHW, as tensors with C == 1 or H == W == 1 are).
+    Ops that combine tensors of both layouts run strided on CPU, several times slower."""
+    return x.dim() == 4 and x.is_contiguous(memory_format=torch.channels_last) and not x.is_contiguous()
+
+
 def check_input_size(model: nn.Module, size: tuple[int, int]) -> None:
     """Raise a ConfigError when `model` cannot take images of `size` = (H, W).
 

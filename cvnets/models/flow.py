@@ -13,6 +13,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from cvnets.models import is_channels_last
+
 FLOW_SCALE = 20.0  # predictions are flow / 20, as both papers train them
 
 
@@ -49,17 +51,13 @@ def correlation(f1: torch.Tensor, f2: torch.Tensor, max_displacement: int) -> to
     """
     # One memory format for both: the warped f2 comes out of grid_sample as NCHW while f1 is channels_last
     # in training, and every shifted product of mixed formats is strided (a training step 1.4x slower).
-    fmt = torch.channels_last if _is_channels_last(f1) else torch.contiguous_format
+    fmt = torch.channels_last if is_channels_last(f1) else torch.contiguous_format
     f1, f2 = f1.float().contiguous(memory_format=fmt), f2.float().contiguous(memory_format=fmt)
     if torch.onnx.is_in_onnx_export() or not (f1.requires_grad or f2.requires_grad):
         cost = _correlation(f1, F.pad(f2, (max_displacement,) * 4), max_displacement)
     else:
         cost = _Correlation.apply(f1, f2, max_displacement)
     return cost.contiguous(memory_format=fmt)  # concatenated one-channel slices come out NCHW
-
-
-def _is_channels_last(x: torch.Tensor) -> bool:
-    return x.dim() == 4 and x.is_contiguous(memory_format=torch.channels_last) and not x.is_contiguous()
 
 
 def _correlation(f1: torch.Tensor, padded: torch.Tensor, d: int) -> torch.Tensor:

@@ -15,7 +15,7 @@ from cvnets.classical.bgs import make_method
 from cvnets.data.formats.cdnet import MOTION, STATIC
 from cvnets.errors import ConfigError, CvnetsError
 from cvnets.metrics.cdnet import CDnetMetrics
-from cvnets.models import Normalize
+from cvnets.models import Normalize, is_channels_last
 from cvnets.tasks.base import ExportSpec, VisionTask, resized_examples
 from cvnets.visualize import bgs_panel, save_png
 
@@ -98,9 +98,9 @@ class StackedInputs(nn.Module):
             hi = box_max(torch.maximum(empty, recent), self.radius)
             lo = -box_max(-torch.minimum(empty, recent), self.radius)
             parts.append(4 * (F.relu(frame - hi) + F.relu(lo - frame)).amax(1, keepdim=True))
-        if frame.is_contiguous(memory_format=torch.channels_last) and not frame.is_contiguous():
+        if is_channels_last(frame):
             # concatenated as NHWC: a cat over dim 1 with one-channel parts comes out NCHW, and the first
-            # conv converted it to channels_last twice (forward and backward), 10% of a training step
+            # conv converted it to channels_last in both passes (docs/BENCHMARKS.md: ~7% of a step)
             return self.net(torch.cat([p.permute(0, 2, 3, 1) for p in parts], 3).permute(0, 3, 1, 2))
         return self.net(torch.cat(parts, 1))
 
