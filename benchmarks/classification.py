@@ -55,6 +55,7 @@ ABLATIONS = (
     ("slant, aspect and rotation", ("data.handwriting.slant=false",)),
     ("elastic warp", ("data.handwriting.elastic=false",)),
     ("pen pressure (strokes thin and thicken)", ("data.handwriting.pressure=false",)),
+    ("proportions of the parts (waists, joins, bars)", ("data.handwriting.proportions=false",)),
     ("wide pens (max width 1.5 -> 1.05 px)", ("data.handwriting.max_width=1.05",)),
     ("coarse scans", ("data.handwriting.lowres=0",)),
     ("framing spread (16 px, centred)", ("data.handwriting.framing=false",)),

@@ -97,6 +97,7 @@ def test_each_handwriting_switch_changes_the_digits():
         {"slant": False},
         {"elastic": False},
         {"pressure": False},
+        {"proportions": False},
         {"max_width": 0.6},
         {"lowres": 0.0},
         {"framing": False},

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from cvnets.data.synthetic.digits import digit_sample
+from cvnets.data.synthetic.digits import Handwriting, digit_sample
 from cvnets.runtime.framing import frame_digit, light_ink, mnist_frame
 
 
@@ -21,7 +21,9 @@ def on_page(digit: np.ndarray, scale: float, top: int, left: int, shape=(120, 16
     return 0.9 - 0.75 * ink
 
 
-DIGITS = [digit_sample(5, "test", i)[0] for i in range(10)]
+# The generator's digits as of the framing's tests (proportions=False draws them bit for bit as before the
+# proportions existed): these tests check the runtime's framing, and stay on the inputs they were made on.
+DIGITS = [digit_sample(5, "test", i, style=Handwriting(proportions=False))[0] for i in range(10)]
 
 
 def test_framing_is_idempotent_and_keeps_mnist_digits_near_their_frame():

@@ -10,6 +10,7 @@ handwriting:  # the generator's sources of variety (cvnets.data.synthetic.digits
   slant: true      # random aspect, slant and rotation
   elastic: true    # smooth elastic warp of the pen path
   pressure: true   # strokes thin and thicken with pen pressure
+  proportions: true  # the parts of a digit resized against each other (an 8's waist, a 5's join, a 7's bar)
   min_width: 0.45  # pen width range (px at 28x28)
   max_width: 1.5
   lowres: 0.5      # share of digits seen through a coarse scan (the digit 7-14 px across)

@@ -1,9 +1,10 @@
 """Procedural MNIST-style handwritten digits: 28x28 grayscale, white ink on black, classes 0-9.
 
 Each class has several pen-stroke templates (writing styles) authored as smooth splines in a 0-100 box.
-Per sample: jittered control points, a random affine (aspect, slant, rotation up to 15 deg), a smooth
-elastic displacement of the dense pen positions, then MNIST-like normalisation (the inked digit spans
-~17-21 px on its longest side, centre of mass at the image centre). Strokes are a sum of Gaussian pen
+Per sample: the proportions of its parts varied (its middle moved up or down, left or right), jittered
+control points, a random affine (aspect, slant, rotation up to 15 deg), a smooth elastic displacement
+of the dense pen positions, then MNIST-like normalisation (the inked digit spans ~17-21 px on its
+longest side, centre of mass at the image centre). Strokes are a sum of Gaussian pen
 dabs; being separable, the whole image is one small matrix product (~70 us per sample on one core). A
 saturating curve turns dab density into flat-topped, anti-aliased strokes of varying width and softness;
 ink intensity and faint noise come from random crops of fixed textures. Some digits are then seen
@@ -106,6 +107,7 @@ class Handwriting:
     slant: bool = True  # random aspect, slant and rotation (False: upright, as drawn in the template)
     elastic: bool = True  # smooth elastic warp of the pen path
     pressure: bool = True  # pen pressure along the stroke: strokes thin and thicken
+    proportions: bool = True  # the parts resized against each other (where a waist, a join or a bar sits)
     min_width: float = 0.45  # pen width range: Gaussian dab sigma in pixels at 28x28
     max_width: float = 1.5
     lowres: float = 0.5  # share of digits seen through a low-resolution scan (the digit 7-14 px across)
@@ -220,7 +222,16 @@ def render_digit(
     # jitter control points, then affine (aspect 0.5-1.25 log-uniform: narrow writing is common; slant
     # with right-leaning bias; small rotation)
     ctrl = tpl.ctrl.copy()
-    ctrl[:2] += rng.standard_normal((2, ctrl.shape[1])) * (0.02 + 0.03 * u[1])
+    jitter = rng.standard_normal((2, ctrl.shape[1])) * (0.02 + 0.03 * u[1])
+    # proportions: writers place the middle of a digit higher or lower (and further left or right), so its
+    # parts grow against each other: an 8's waist, a 5's stem-belly join, a 4's or 7's bar, a 6's or 9's
+    # loop against its stroke. One smooth monotone remap per axis, 4t(1 - t) peaking at the middle. Drawn
+    # last, so that without it every digit is the one the generator drew before it existed.
+    pa, pb = (rng.random(2) - 0.5).tolist()
+    if style.proportions:
+        ctrl[1] += 0.3 * pa * 4 * ctrl[1] * (1 - ctrl[1])  # the middle moves by up to 15% of the height
+        ctrl[0] += 0.2 * pb * 4 * ctrl[0] * (1 - ctrl[0])  # and by up to 10% of the width
+    ctrl[:2] += jitter
     if style.slant:
         aspect, shear, rot = 0.5 * 2.5 ** u[23], -0.3 + 0.8 * u[24], (u[25] - 0.5) * 0.52
     else:
