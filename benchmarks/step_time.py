@@ -12,6 +12,7 @@ import sys
 import time
 
 import torch
+from hydra.utils import instantiate
 
 from benchmarks.common import cpu_autocast, default_task, machine, trained_precision
 
@@ -21,8 +22,7 @@ def step_time(task_name: str, steps: int = 10, *overrides: str) -> float:
     task.on_fit_start()  # the memory format training uses
     batch = task.transfer_batch_to_device(next(iter(datamodule.train_dataloader())), torch.device("cpu"), 0)
     task.log = task.log_dict = lambda *args, **kwargs: None  # nothing to log to without a Trainer
-    opt_kwargs = {k: v for k, v in task.hparams.optimizer.items() if k != "_target_"}
-    opt = torch.optim.AdamW(task.parameters(), **opt_kwargs)
+    opt = instantiate(dict(task.hparams.optimizer, _partial_=True))(task.parameters())  # as configured
     precision = trained_precision(str(cfg.trainer.precision))
     task.train()
 

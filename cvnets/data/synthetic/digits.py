@@ -1,16 +1,16 @@
 """Procedural MNIST-style handwritten digits: 28x28 grayscale, white ink on black, classes 0-9.
 
-Each class has several pen-stroke templates (writing styles) authored as smooth splines in a 0-100 box.
-Per sample: the proportions of its parts varied (its middle moved up or down, left or right), jittered
-control points, a random affine (aspect, slant, rotation up to 15 deg), a smooth elastic displacement
-of the dense pen positions, then MNIST-like normalisation (the inked digit spans ~17-21 px on its
-longest side, centre of mass at the image centre). Strokes are a sum of Gaussian pen
-dabs; being separable, the whole image is one small matrix product (~70 us per sample on one core). A
-saturating curve turns dab density into flat-topped, anti-aliased strokes of varying width and softness;
-ink intensity and faint noise come from random crops of fixed textures. Some digits are then seen
-through a low-resolution scan (area-downsampled so the digit spans 7-14 px, upsampled back), as small
-digits in photos and coarse scans are. `Handwriting` names each of these sources of variety, so each can
-be switched off and its worth measured on real digits (benchmarks/classification.py).
+Each class has several pen-stroke templates (writing styles) authored as smooth splines in a 0-100 box. Per
+sample: the proportions of its parts varied (its middle moved up or down, left or right), jittered control
+points, a random affine (aspect, slant, rotation up to 15 deg), a smooth elastic displacement of the dense
+pen positions, then MNIST-like normalisation (the inked digit spans ~17-21 px on its longest side, centre of
+mass at the image centre). Strokes are a sum of Gaussian pen dabs; being separable, the whole image is one
+small matrix product (~70 us per sample on one core). A saturating curve turns dab density into flat-topped,
+anti-aliased strokes of varying width and softness; ink intensity and faint noise come from random crops of
+fixed textures. Some digits are then seen through a low-resolution scan (area-downsampled so the digit spans
+7-14 px, upsampled back), as small digits in photos and coarse scans are. `Handwriting` names each of these
+sources of variety, so each can be switched off and its worth measured on real digits
+(benchmarks/classification.py).
 """
 
 from __future__ import annotations
