@@ -1,10 +1,11 @@
 """MNIST framing of digit images in the forms users have (cvnets.runtime.framing), torch-free."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from PIL import Image
 
-from cvnets.data.synthetic.digits import Handwriting, digit_sample
 from cvnets.runtime.framing import frame_digit, light_ink, mnist_frame
 
 
@@ -21,9 +22,10 @@ def on_page(digit: np.ndarray, scale: float, top: int, left: int, shape=(120, 16
     return 0.9 - 0.75 * ink
 
 
-# The generator's digits as of the framing's tests (proportions=False draws them bit for bit as before the
-# proportions existed): these tests check the runtime's framing, and stay on the inputs they were made on.
-DIGITS = [digit_sample(5, "test", i, style=Handwriting(proportions=False))[0] for i in range(10)]
+# Ten procedural digits, 0-9, as the generator of commit 1f121d6 drew them (`digit_sample(5, "test", i,
+# style=Handwriting(proportions=False))`, i < 10), kept in tests/data/framing_digits.npy: these tests check
+# the runtime's framing, so they stay on the inputs they were made on while the generator changes.
+DIGITS = list(np.load(Path(__file__).parent / "data" / "framing_digits.npy"))
 
 
 def test_framing_is_idempotent_and_keeps_mnist_digits_near_their_frame():
