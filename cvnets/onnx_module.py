@@ -32,6 +32,8 @@ class OnnxNet(nn.Module):
             "image_size": json.loads(meta["cvnets.input_size"]),
             "in_channels": int(meta["cvnets.input_channels"]),
         }
+        # everything else the model's metadata says (e.g. a digit model's framing), as text
+        self.metadata_hparams = {k[len("cvnets.") :]: v for k, v in meta.items() if k.startswith("cvnets.")}
         self.session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
         self.input_names = [node.name for node in self.session.get_inputs()]
         self.output = self.session.get_outputs()[0].name

@@ -44,6 +44,10 @@ def build_datamodule(cfg: DictConfig, model_hparams: dict[str, Any] | None = Non
             if "channels" in cfg.data:
                 cfg.data.channels = model_hparams["in_channels"]
         overrides["class_names"] = model_hparams["class_names"]
+        options = _plain(cfg.data.get("reader_options")) or {}
+        if options:  # what the reader's options say about the input (a digit model's framing) is the model's
+            with open_dict(cfg):
+                cfg.data.reader_options = {k: model_hparams.get(k, v) for k, v in options.items()}
     data = _plain(cfg.data)
     if not isinstance(data, dict) or "_target_" not in data:
         raise ConfigError(
@@ -254,7 +258,7 @@ def _model_hparams(cfg: DictConfig) -> tuple[VisionTask, dict[str, Any]]:
         c = net.hparams["in_channels"]
         task = build_task(cfg, **net.hparams, mean=[0.0] * c, std=[1.0] * c)
         task.net = net  # normalization is inside the graph
-        return task, net.hparams
+        return task, {**net.metadata_hparams, **net.hparams}
     task = cls.from_checkpoint(path)
     return task, dict(task.hparams)
 

@@ -214,3 +214,48 @@ def test_predict_frames_digits_in_the_forms_users_have(trained, tmp_path):
     for name in ("inverted", "page", "lit"):
         agree = np.mean(np.array(classes[name]) == np.array(classes["clean"]))
         assert agree >= 0.8, (name, classes[name], classes["clean"])
+
+
+def test_eval_reads_a_digit_folder_as_predict_does(trained, tmp_path):
+    """eval.py frames the images of a folder the way the scored model's predict.py does (a digit model:
+    like MNIST), from the .onnx file and from the .ckpt alike: dark digits off-centre on lit pages score
+    exactly what predict.py's classes say."""
+    root, run_dir, _ = trained
+    from cvnets.data.synthetic.digits import digit_sample
+
+    rng = np.random.default_rng(3)
+    xx = np.mgrid[0:90, 0:120][1]
+    files = {}
+    for i in range(20):
+        digit, label = digit_sample(13, "test", i)
+        side = int(rng.integers(40, 70))
+        big = np.asarray(Image.fromarray(digit).resize((side, side), Image.Resampling.BILINEAR))
+        page = np.full((90, 120), 0.85, np.float32)
+        top, left = int(rng.integers(0, 90 - side)), int(rng.integers(0, 120 - side))
+        page[top : top + side, left : left + side] -= 0.7 * np.clip(big, 0, 1)
+        folder = tmp_path / "pages" / str(label)
+        folder.mkdir(parents=True, exist_ok=True)
+        image = np.clip(page * (0.4 + 0.6 * xx / 119.0), 0, 1)
+        Image.fromarray((image * 255).round().astype(np.uint8)).save(folder / f"{i}.png")
+        files[f"{i}.png"] = str(label)
+    proc = run_entry(
+        "predict.py",
+        f"ckpt_path={run_dir / 'model.onnx'}",
+        f"input={tmp_path / 'pages'}/*/*.png",
+        f"hydra.run.dir={tmp_path}/p",
+        root=root,
+    )
+    rows = [line.split("\t") for line in proc.stdout.splitlines() if "\t" in line]
+    assert sorted(Path(r[0]).name for r in rows) == sorted(files)
+    predicted = np.mean([r[1] == files[Path(r[0]).name] for r in rows])
+    for ckpt in (run_dir / "model.onnx", run_dir / "checkpoints" / "best.ckpt"):
+        run_entry(
+            "eval.py",
+            f"ckpt_path={ckpt}",
+            "data=folder",
+            f"data.root={tmp_path / 'pages'}",
+            f"hydra.run.dir={tmp_path}/e_{ckpt.suffix[1:]}",
+            root=root,
+        )
+        scored = json.loads((tmp_path / f"e_{ckpt.suffix[1:]}" / "metrics.json").read_text())
+        assert scored["accuracy"] == pytest.approx(predicted, abs=1e-6), ckpt.name

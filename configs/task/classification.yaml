@@ -11,6 +11,8 @@ folder:  # what data=folder reads for this task
   dataset: cvnets.data.classification.ImageFolderDataset
   image_size: 28
   channels: 1
+  options:  # the reader's own arguments (data.reader_options); eval.py sets them to the scored model's
+    framing: ${data.framing}
 
 module:
   _target_: cvnets.tasks.classification.ClassificationTask

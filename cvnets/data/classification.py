@@ -9,9 +9,12 @@ import torch
 from PIL import Image
 from torch.utils.data import Dataset
 
-from cvnets.data.formats.images import in_split, list_images, load_image, split_root
+from cvnets.data.formats.images import in_split, list_images, split_root
 from cvnets.data.synthetic.digits import CLASS_NAMES, Handwriting, digit_sample
 from cvnets.errors import ConfigError, DataError
+from cvnets.runtime.classification import frame_input
+from cvnets.runtime.framing import FRAMINGS
+from cvnets.runtime.images import read_image
 
 
 def _check_classes(model_classes: Sequence[str] | None, data_classes: Sequence[str], where: str) -> list[str]:
@@ -77,7 +80,9 @@ class DigitsDataset(Dataset):
 
 
 class ImageFolderDataset(Dataset):
-    """`root/<class name>/*.png|jpg` (any size, gray or RGB), resized to `image_size`.
+    """`root/<class name>/*.png|jpg` (any size, gray or RGB), resized to `image_size`, or, with `framing`
+    digit, framed like MNIST at each image's own resolution (cvnets.runtime.framing), as predict.py frames
+    it for a digit model: eval.py sets `framing` from the model it scores.
 
     With `root/train`, `root/val`, `root/test` present each split reads its own folder; otherwise a
     stable hash of each file's path assigns it to train/val/test (80/10/10), and split "all" reads everything.
@@ -90,9 +95,14 @@ class ImageFolderDataset(Dataset):
         image_size: int = 28,
         channels: int = 1,
         class_names: Sequence[str] | None = None,
+        framing: str = "resize",
     ) -> None:
         if channels not in (1, 3):
             raise ConfigError(f"data.channels must be 1 or 3, got {channels}")
+        if framing not in FRAMINGS:
+            raise ConfigError(f"data.framing must be one of {', '.join(FRAMINGS)}; got {framing!r}")
+        if framing == "digit" and channels != 1:
+            raise ConfigError("data.framing=digit needs single-channel input (data.channels=1)")
         folder, filtered = split_root(Path(root), split)
         class_dirs = sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith("."))
         if not class_dirs:
@@ -110,10 +120,12 @@ class ImageFolderDataset(Dataset):
             )
         self.channels = channels
         self.image_size = (image_size, image_size)
+        self.framing = framing
 
     def __len__(self) -> int:
         return len(self.samples)
 
     def __getitem__(self, i: int) -> tuple[torch.Tensor, int]:
         path, label = self.samples[i]
-        return torch.from_numpy(load_image(path, self.channels, self.image_size)), label
+        image = frame_input(read_image(path), self.framing, self.channels, self.image_size)
+        return torch.from_numpy(image), label

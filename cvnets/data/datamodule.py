@@ -1,7 +1,7 @@
 """One LightningDataModule for every task: it builds the train/val/test datasets its config names."""
 
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import lightning as L
@@ -23,7 +23,8 @@ class DataModule(L.LightningDataModule):
     """Instantiates each split's dataset config lazily and serves deterministic loaders.
 
     Every dataset takes `class_names` (None: its own), so a model's classes can be matched by name to a
-    dataset it was not trained on. Datasets expose `class_names`, `channels` and `image_size`.
+    dataset it was not trained on, and `reader_options` as further keyword arguments (a task's folder
+    reader may have its own). Datasets expose `class_names`, `channels` and `image_size`.
     """
 
     def __init__(
@@ -35,6 +36,7 @@ class DataModule(L.LightningDataModule):
         num_workers: int | str = "auto",
         seed: int = 0,
         class_names: Sequence[str] | None = None,
+        reader_options: Mapping[str, Any] | None = None,
         mean: Sequence[float] = (0.5,),
         std: Sequence[float] = (0.5,),
         pin_memory: bool = False,
@@ -56,6 +58,7 @@ class DataModule(L.LightningDataModule):
         self.pin_memory = pin_memory  # page-locked batches: faster host-to-GPU copies (trainer=gpu)
         self.mean, self.std = list(mean), list(std)
         self._class_names = list(class_names) if class_names is not None else None
+        self._reader_options = dict(reader_options or {})
         self._datasets: dict[str, Dataset] = {}
 
     def dataset(self, split: str) -> Dataset:
@@ -64,7 +67,7 @@ class DataModule(L.LightningDataModule):
             cfg = self.configs.get(split)
             if cfg is None:
                 raise ConfigError(f"data.{split} is not configured; this data config has no {split} split")
-            self._datasets[split] = instantiate(cfg, class_names=self._class_names)
+            self._datasets[split] = instantiate(cfg, class_names=self._class_names, **self._reader_options)
         return self._datasets[split]
 
     def _any_dataset(self) -> Dataset:

@@ -16,17 +16,22 @@ OUTPUTS = ("probabilities",)
 
 
 def prepare(image: Image.Image, info: ModelInfo) -> np.ndarray:
-    """The image, whatever its size, at the input size the model was trained at.
+    """The image, whatever its size, at the input size the model was trained at (see `frame_input`)."""
+    return frame_input(image, info.framing, info.channels, info.input_size)
+
+
+def frame_input(image: Image.Image, framing: str, channels: int, size: tuple[int, int]) -> np.ndarray:
+    """float32 (channels, H, W) in [0, 1]; eval.py's folder reader calls it too, so both read alike.
 
     `framing` resize: resized (bilinear). digit: MNIST-framed (light ink on black, the digit scaled into
     a box of 20/28 of the input and centred by mass), whatever its polarity, position, size and light.
     """
-    if info.framing == "digit":
-        h, w = info.input_size
+    if framing == "digit":
+        h, w = size
         side = min(h, w)
         framed = frame_digit(to_array(image, 1)[0], side, round(side * BOX / FIELD))
         return framed[None] if (h, w) == (side, side) else to_array(to_pil(framed), 1, (h, w))
-    return to_array(image, info.channels, info.input_size)
+    return to_array(image, channels, size)
 
 
 def decode(

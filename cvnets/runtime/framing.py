@@ -22,6 +22,7 @@ import numpy as np
 from PIL import Image
 
 FIELD, BOX = 28, 20  # MNIST: 28x28 images, the digit scaled into a 20x20 box
+FRAMINGS = ("resize", "digit")  # how a classifier's input is made from an image: resized, or like MNIST
 
 
 def frame_digit(gray: np.ndarray, size: int = FIELD, box: int = BOX) -> np.ndarray:

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from cvnets.errors import CvnetsError
+from cvnets.runtime.framing import FRAMINGS
 
 PREFIX = "cvnets."
 
@@ -76,8 +77,8 @@ def parse_metadata(path: Path, props: Mapping[str, str]) -> ModelInfo:
         palette = tuple(tuple(color) for color in palette)
 
     framing = field("framing", required=False) or "resize"
-    if framing not in ("resize", "digit"):
-        raise invalid("framing", "'resize' or 'digit'")
+    if framing not in FRAMINGS:
+        raise invalid("framing", " or ".join(repr(f) for f in FRAMINGS))
 
     return ModelInfo(
         path=path,

@@ -12,6 +12,7 @@ from torch import nn
 from torchmetrics.classification import MulticlassAccuracy, MulticlassConfusionMatrix
 
 from cvnets.errors import ConfigError, CvnetsError
+from cvnets.runtime.framing import FRAMINGS
 from cvnets.tasks.base import ExportSpec, VisionTask
 from cvnets.visualize import confusion_matrix_image, labelled_grid, save_png
 
@@ -28,9 +29,6 @@ class _WithProbabilities(nn.Module):
     def forward(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         logits = self.net(image)
         return logits, logits.softmax(dim=1)
-
-
-FRAMINGS = ("resize", "digit")
 
 
 class ClassificationTask(VisionTask):
