@@ -174,6 +174,19 @@ def test_overfit_debug_overlay_memorizes(tmp_path):
     assert float(rows[-1]["train/accuracy"]) == 1.0 and float(rows[-1]["train/loss_epoch"]) < 0.05
 
 
+LIGHT = 0.4 + 0.6 * np.mgrid[0:90, 0:120][1] / 119.0  # a page lit from the right, 40% to 100%
+
+
+def on_page(digit: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """The digit (white on black) scaled to 40-70 px, in dark ink at a random place on a 90x120 page."""
+    side = int(rng.integers(40, 70))
+    big = np.asarray(Image.fromarray(digit).resize((side, side), Image.Resampling.BILINEAR))
+    page = np.full((90, 120), 0.85, np.float32)
+    top, left = int(rng.integers(0, 90 - side)), int(rng.integers(0, 120 - side))
+    page[top : top + side, left : left + side] -= 0.7 * np.clip(big, 0, 1)
+    return page
+
+
 def test_predict_frames_digits_in_the_forms_users_have(trained, tmp_path):
     """A digit model's ONNX file says `digit` framing; predict.py reads dark ink on light paper, a small
     digit off-centre on a page and an unevenly lit page as it reads the MNIST-framed digit."""
@@ -184,17 +197,11 @@ def test_predict_frames_digits_in_the_forms_users_have(trained, tmp_path):
     model = load_model(run_dir / "model.onnx")
     assert model.info.framing == "digit"
     rng = np.random.default_rng(0)
-    xx = np.mgrid[0:90, 0:120][1]
     forms = {"clean": [], "inverted": [], "page": [], "lit": []}
     for i in range(10):
         digit = digit_sample(11, "test", i)[0]
-        side = int(rng.integers(40, 70))
-        big = np.asarray(Image.fromarray(digit).resize((side, side), Image.Resampling.BILINEAR))
-        page = np.full((90, 120), 0.85, np.float32)
-        top, left = int(rng.integers(0, 90 - side)), int(rng.integers(0, 120 - side))
-        page[top : top + side, left : left + side] -= 0.7 * np.clip(big, 0, 1)
-        light = 0.4 + 0.6 * xx / 119.0
-        for name, image in zip(forms, (digit, 1 - digit, page, page * light), strict=True):
+        page = on_page(digit, rng)
+        for name, image in zip(forms, (digit, 1 - digit, page, page * LIGHT), strict=True):
             folder = tmp_path / name
             folder.mkdir(exist_ok=True)
             Image.fromarray((np.clip(image, 0, 1) * 255).round().astype(np.uint8)).save(folder / f"{i}.png")
@@ -224,18 +231,12 @@ def test_eval_reads_a_digit_folder_as_predict_does(trained, tmp_path):
     from cvnets.data.synthetic.digits import digit_sample
 
     rng = np.random.default_rng(3)
-    xx = np.mgrid[0:90, 0:120][1]
     files = {}
     for i in range(20):
         digit, label = digit_sample(13, "test", i)
-        side = int(rng.integers(40, 70))
-        big = np.asarray(Image.fromarray(digit).resize((side, side), Image.Resampling.BILINEAR))
-        page = np.full((90, 120), 0.85, np.float32)
-        top, left = int(rng.integers(0, 90 - side)), int(rng.integers(0, 120 - side))
-        page[top : top + side, left : left + side] -= 0.7 * np.clip(big, 0, 1)
         folder = tmp_path / "pages" / str(label)
         folder.mkdir(parents=True, exist_ok=True)
-        image = np.clip(page * (0.4 + 0.6 * xx / 119.0), 0, 1)
+        image = np.clip(on_page(digit, rng) * LIGHT, 0, 1)
         Image.fromarray((image * 255).round().astype(np.uint8)).save(folder / f"{i}.png")
         files[f"{i}.png"] = str(label)
     proc = run_entry(

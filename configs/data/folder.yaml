@@ -8,7 +8,6 @@ root: ???
 image_size: ${folder.image_size}
 channels: ${folder.channels}
 reader_options: ${oc.select:folder.options,null}  # further arguments of the task's reader, if it has any
-framing: resize  # classification: or digit, each image framed like MNIST at its own size, as predict.py does
 batch_size: 32
 num_workers: auto  # loader processes; auto: none on <= 2 cores, else cores - 2 (max 8)
 mean: [0.5]

@@ -12,13 +12,13 @@ folder:  # what data=folder reads for this task
   image_size: 28
   channels: 1
   options:  # the reader's own arguments (data.reader_options); eval.py sets them to the scored model's
-    framing: ${data.framing}
+    framing: resize  # or digit: each image framed like MNIST at its own size, as predict.py does
 
 module:
   _target_: cvnets.tasks.classification.ClassificationTask
   compile: false  # true: torch.compile the training/eval steps (Lightning's from_compiled); export stays eager
   label_smoothing: 0.1  # soft targets: real handwriting is read better (docs/BENCHMARKS.md, transfer)
-  framing: ${oc.select:data.framing,resize}  # how predict.py turns an image into the input: digit (MNIST framing) or resize
+  framing: ${oc.select:data.framing,${oc.select:data.reader_options.framing,resize}}  # how predict.py turns an image into the input: digit (MNIST framing) or resize
   optimizer:
     _target_: torch.optim.AdamW
     lr: 0.004
