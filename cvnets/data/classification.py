@@ -100,9 +100,12 @@ class ImageFolderDataset(Dataset):
         if channels not in (1, 3):
             raise ConfigError(f"data.channels must be 1 or 3, got {channels}")
         if framing not in FRAMINGS:
-            raise ConfigError(f"data.framing must be one of {', '.join(FRAMINGS)}; got {framing!r}")
+            raise ConfigError(
+                f"data.reader_options.framing (folder.options.framing) must be one of {', '.join(FRAMINGS)}; "
+                f"got {framing!r}"
+            )
         if framing == "digit" and channels != 1:
-            raise ConfigError("data.framing=digit needs single-channel input (data.channels=1)")
+            raise ConfigError("folder.options.framing=digit needs single-channel input (data.channels=1)")
         folder, filtered = split_root(Path(root), split)
         class_dirs = sorted(p for p in folder.iterdir() if p.is_dir() and not p.name.startswith("."))
         if not class_dirs:

@@ -4,9 +4,9 @@ import hashlib
 from pathlib import Path
 
 import numpy as np
-from PIL import Image, UnidentifiedImageError
 
 from cvnets.errors import DataError
+from cvnets.runtime.images import read_image, to_array
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 SPLIT_FRACTIONS = {"train": (0.0, 0.8), "val": (0.8, 0.9), "test": (0.9, 1.0), "all": (0.0, 1.0)}
@@ -36,16 +36,9 @@ def split_root(root: Path, split: str) -> tuple[Path, bool]:
 
 
 def load_image(path: Path, channels: int, size: tuple[int, int] | None = None) -> np.ndarray:
-    """Read an image as float32 (channels, H, W) in [0, 1], resized (bilinear) to `size` = (H, W)."""
-    try:
-        with Image.open(path) as im:
-            im.load()
-            if im.mode in ("I;16", "I;16B", "I;16L", "I"):
-                im = Image.fromarray((np.asarray(im, dtype=np.float32) / 257.0).clip(0, 255).astype(np.uint8))
-            im = im.convert("L" if channels == 1 else "RGB")
-            if size is not None and im.size != (size[1], size[0]):
-                im = im.resize((size[1], size[0]), Image.BILINEAR)
-            arr = np.asarray(im, dtype=np.float32) / 255.0
-    except (OSError, UnidentifiedImageError, ValueError) as e:
-        raise DataError(f"{path}: not a readable image ({e})") from e
-    return arr[None] if arr.ndim == 2 else arr.transpose(2, 0, 1).copy()
+    """Read an image as float32 (channels, H, W) in [0, 1], resized (bilinear) to `size` = (H, W).
+
+    The runtime's own reader and conversion (16-bit and float images scaled, not clipped), so training,
+    eval.py and predict.py turn a file into the same pixels; a bad file is a DataError naming it.
+    """
+    return to_array(read_image(path), channels, size)
