@@ -48,6 +48,8 @@ def build_datamodule(cfg: DictConfig, model_hparams: dict[str, Any] | None = Non
         if options:  # what the reader's options say about the input (a digit model's framing) is the model's
             with open_dict(cfg):
                 cfg.data.reader_options = {k: model_hparams.get(k, v) for k, v in options.items()}
+    elif cfg.data.get("image_size") == "auto":
+        _resolve_auto(cfg)
     data = _plain(cfg.data)
     if not isinstance(data, dict) or "_target_" not in data:
         raise ConfigError(
@@ -76,6 +78,23 @@ def build_task(cfg: DictConfig, **shape: Any) -> VisionTask:
     kwargs.pop("_target_")
     kwargs.pop("compile", None)  # how to run the task, not part of it (see train)
     return task_class(cfg)(model=_plain(cfg.model), **shape, **kwargs)
+
+
+def _resolve_auto(cfg: DictConfig) -> None:
+    """`data.image_size: auto`: the training split's dataset class chooses the size (and what goes with it)
+    from its data, once, into the config, so every split, the model's config and the checkpoint agree."""
+    spec = cfg.data.get("train") or cfg.data.get("test")
+    resolve = getattr(get_class(spec._target_), "resolve_auto", None) if spec else None
+    if resolve is None:
+        raise ConfigError(
+            f"data.image_size=auto: {spec._target_ if spec else 'this data'} cannot choose its size; "
+            "give data.image_size as a number"
+        )
+    chosen = resolve(**_plain(spec))
+    log.info(chosen.pop("why"))
+    with open_dict(cfg):
+        for key, value in chosen.items():
+            cfg.data[key] = value
 
 
 def data_shape(datamodule: DataModule) -> dict[str, Any]:
@@ -187,10 +206,10 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     """Fit, test the best checkpoint, export it; returns the test metrics and where things went."""
     out = Path(cfg.paths.output_dir)
     out.mkdir(parents=True, exist_ok=True)
+    L.seed_everything(cfg.seed, workers=True)
+    datamodule = build_datamodule(cfg)  # first: it resolves what the data decides (data.image_size=auto)
     if is_rank_zero():
         (out / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
-    L.seed_everything(cfg.seed, workers=True)
-    datamodule = build_datamodule(cfg)
     task = build_task(cfg, **data_shape(datamodule))
     ckpt_path = resolve_ckpt_path(cfg.get("ckpt_path"), cfg)
     if cfg.get("init_from"):

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 import torch
-from helpers import metrics, run_entry
+from helpers import REPO_ROOT, metrics, run_entry
 from PIL import Image
 from pycocotools.coco import COCO
 from pycocotools.cocoeval import COCOeval
@@ -381,6 +381,47 @@ def test_yolo_writer_round_trip_and_split_fallback(tmp_path):
     for i in range(6):
         assert read[i][1]["boxes"] == pytest.approx(ds[i][1]["boxes"], abs=1e-3)
         assert torch.equal(read[i][1]["labels"], ds[i][1]["labels"])
+
+
+def _photos_with_boxes(root, side_px, n=5, size=(480, 640)):
+    """n blank photos of `size`, each with four square boxes of side `side_px`."""
+    h, w = size
+    boxes = [[x, y, side_px, side_px] for x, y in ((5, 5), (w // 2, 5), (5, h // 2), (w // 2, h // 2))]
+    _write_coco(root, [], images=[size] * n)
+    ann = json.loads((root / "annotations.json").read_text())
+    ann["annotations"] = [
+        {"id": len(boxes) * i + k + 1, "image_id": i + 1, "category_id": 1, "iscrowd": 0, "bbox": b}
+        for i in range(n)
+        for k, b in enumerate(boxes)
+    ]
+    (root / "annotations.json").write_text(json.dumps(ann))
+
+
+def test_auto_image_size_gives_small_boxes_the_pixels_they_need(tmp_path):
+    """data.image_size=auto: photos of large objects stay at 256 px; boxes 10 px wide in 640 px photos
+    (4 px at 256) get the smallest side where they keep 8 px, with fewer passes to train the same pixels."""
+    _photos_with_boxes(tmp_path / "large" / "train", 200)
+    for split in ("train", "val"):
+        _photos_with_boxes(tmp_path / "small" / split, 10)
+    large = DetectionFolderDataset(str(tmp_path / "large"), "train", image_size="auto", repeat=10)
+    assert large.image_size == (256, 256) and large.repeat == 10
+    small = DetectionFolderDataset(str(tmp_path / "small"), "train", image_size="auto", repeat=10)
+    assert small.image_size == (512, 512) and small.repeat == 2  # 10 px x 512 / 640 = 8 px; 10 x (256/512)^2
+    chosen = DetectionFolderDataset.resolve_auto(str(tmp_path / "small"), "coco", repeat=10)
+    assert (chosen["image_size"], chosen["repeat"]) == (512, 2) and "512 px" in chosen["why"]
+    # through the config, as train.py builds it: every split and the model's prior see the chosen size
+    from hydra import compose, initialize_config_dir
+
+    from cvnets.cli import set_project_root
+    from cvnets.pipeline import build_datamodule, build_task, data_shape
+
+    set_project_root(str(REPO_ROOT / "train.py"))
+    with initialize_config_dir(str(REPO_ROOT / "configs"), version_base="1.3"):
+        cfg = compose("train", overrides=["task=detection", "data=coco", f"data.root={tmp_path / 'small'}"])
+    datamodule = build_datamodule(cfg)
+    assert (cfg.data.image_size, cfg.data.repeat, cfg.model.prior_size) == (512, 2, 512)
+    assert datamodule.dataset("train").image_size == datamodule.dataset("val").image_size == (512, 512)
+    assert build_task(cfg, **data_shape(datamodule)).hparams.image_size == [512, 512]
 
 
 def test_mosaic_tiles_four_photos_with_every_box_on_its_object(tmp_path):

@@ -23,6 +23,9 @@ from cvnets.runtime.images import LETTERBOX_FILL, letterbox, read_image
 
 SHAPE_CLASSES = list(CLASS_NAMES[1:])  # detection has no background class
 LAYOUTS = ("coco", "yolo")
+# image_size: auto (DetectionFolderDataset.resolve_auto): the sides tried, the box quantile, its least side
+AUTO_SIZES = tuple(range(256, 641, 64))
+AUTO_QUANTILE, AUTO_MIN_BOX = 0.2, 8.0
 
 
 def collate(items: Sequence[tuple[torch.Tensor, dict]]) -> tuple[torch.Tensor, list[dict]]:
@@ -54,6 +57,39 @@ def _check_classes(model_classes: Sequence[str] | None, data_classes: Sequence[s
             f"{where}: classes {list(data_classes)} differ from the model's {list(model_classes)}"
         )
     return list(data_classes)
+
+
+def _short_sides(r: BoxedImage) -> np.ndarray:
+    """Each box's shorter side over the photo's longer side (its size once letterboxed), crowd regions out."""
+    short = np.minimum(r.boxes[:, 2] - r.boxes[:, 0], r.boxes[:, 3] - r.boxes[:, 1]) / max(r.height, r.width)
+    return short[~r.crowd] if len(r.crowd) == len(short) else short
+
+
+def _read_split(root: str, split: str, layout: str) -> tuple[list[BoxedImage], list[str], Path]:
+    """The photos of a split: `root/<split>/` in the layout when it exists (a missing `test/` reads
+    `val/`), else those of `root` whose names hash into the split."""
+    if layout not in LAYOUTS:
+        raise ConfigError(f"data.layout must be one of {LAYOUTS}, got {layout!r}")
+    root_path = Path(root)
+    if not root_path.is_dir():
+        raise DataError(f"data.root {root!r} does not exist or is not a directory")
+    folder, filtered = root_path / split, False
+    if not folder.is_dir() and split == "test" and (root_path / "val").is_dir():
+        folder = root_path / "val"
+    elif not folder.is_dir():
+        folder, filtered = root_path, split != "all"
+    if layout == "coco":
+        file = folder / "annotations.json"
+        if not file.is_file():
+            raise DataError(f"{folder}: no annotations.json (COCO layout: annotations.json + images/)")
+        records, names = read_coco(file)
+    else:
+        records, names = read_yolo(folder)
+    if filtered:
+        records = [r for r in records if in_split(r.path.name, split)]
+    if not records:
+        raise DataError(f"{folder}: no images for split {split!r}")
+    return records, names, folder
 
 
 class ShapeBoxesDataset(Dataset):
@@ -107,8 +143,9 @@ class ShapeBoxesDataset(Dataset):
 
 class DetectionFolderDataset(Dataset):
     """Photos with boxes on disk in COCO (`annotations.json` + `images/`) or YOLO (`images/` + `labels/`)
-    layout, letterboxed to `image_size`. Splits: `root/<split>/` in that layout when it exists (a missing
-    `test/` falls back to `val/`), else one folder split 80/10/10 by a stable hash of the file names.
+    layout, letterboxed to `image_size` (`auto`: chosen from the training boxes, `resolve_auto`). Splits:
+    `root/<split>/` in that layout when it exists (a missing `test/` falls back to `val/`), else one
+    folder split 80/10/10 by a stable hash of the file names.
 
     `repeat` (training only): passes over the photos per epoch, each augmented afresh, so a few hundred
     photos make an epoch long enough to validate once per epoch. `augment` (training only): box-aware
@@ -124,7 +161,7 @@ class DetectionFolderDataset(Dataset):
         root: str,
         split: str = "train",
         layout: str = "coco",
-        image_size: int | Sequence[int] = 256,
+        image_size: int | Sequence[int] | str = 256,
         channels: int = 3,
         augment: bool = False,
         repeat: int = 1,
@@ -135,35 +172,37 @@ class DetectionFolderDataset(Dataset):
             raise ConfigError(f"data.repeat must be a positive integer, got {repeat!r}")
         if not 0 <= mosaic <= 1:
             raise ConfigError(f"data.mosaic is a share of the training samples in [0, 1], got {mosaic!r}")
-        if layout not in LAYOUTS:
-            raise ConfigError(f"data.layout must be one of {LAYOUTS}, got {layout!r}")
         if channels not in (1, 3):
             raise ConfigError(f"data.channels must be 1 or 3, got {channels}")
-        root_path = Path(root)
-        if not root_path.is_dir():
-            raise DataError(f"data.root {root!r} does not exist or is not a directory")
-        folder, filtered = root_path / split, False
-        if not folder.is_dir() and split == "test" and (root_path / "val").is_dir():
-            folder = root_path / "val"
-        elif not folder.is_dir():
-            folder, filtered = root_path, split != "all"
-        if layout == "coco":
-            file = folder / "annotations.json"
-            if not file.is_file():
-                raise DataError(f"{folder}: no annotations.json (COCO layout: annotations.json + images/)")
-            records, names = read_coco(file)
-        else:
-            records, names = read_yolo(folder)
-        if filtered:
-            records = [r for r in records if in_split(r.path.name, split)]
-        if not records:
-            raise DataError(f"{folder}: no images for split {split!r}")
-        self.records: list[BoxedImage] = records
+        if image_size == "auto":
+            auto = self.resolve_auto(root=root, layout=layout, repeat=repeat)
+            image_size, repeat = auto["image_size"], auto["repeat"]
+        self.records, names, folder = _read_split(root, split, layout)
         self.class_names = _check_classes(class_names, names, str(folder))
         self.channels, self.image_size = channels, _square(image_size)
         self.transform = _augmentation() if augment and split == "train" else None
         self.repeat = repeat if split == "train" else 1
         self.mosaic = mosaic if split == "train" else 0.0
+
+    @classmethod
+    def resolve_auto(cls, root: str, layout: str = "coco", repeat: int = 1, **_: Any) -> dict[str, Any]:
+        """`image_size: auto`, chosen from the training photos' boxes: the smallest side from 256 up to 640
+        (in steps of 64) at which a fifth of the boxes keep a shorter side of at least 8 px (the finest
+        stride) once letterboxed; `repeat` counts passes at 256 px and shrinks with the size, so training
+        costs what it would at 256. Small, crowded objects get the pixels they need; photos of large
+        objects stay at 256 (docs/BENCHMARKS.md: photos of crowded small objects)."""
+        records, _, folder = _read_split(root, "train", layout)
+        sides, size = np.concatenate([_short_sides(r) for r in records]), AUTO_SIZES[0]
+        if len(sides):
+            small = float(np.quantile(sides, AUTO_QUANTILE))
+            size = next((s for s in AUTO_SIZES if small * s >= AUTO_MIN_BOX), AUTO_SIZES[-1])
+        passes = max(1, round(repeat * (AUTO_SIZES[0] / size) ** 2))
+        why = f"data.image_size=auto: {size} px for the boxes of {folder}" + (
+            f"; data.repeat {repeat} -> {passes} (the pixels of {repeat} passes at {AUTO_SIZES[0]} px)"
+            if passes != repeat
+            else ""
+        )
+        return {"image_size": size, "repeat": passes, "why": why}
 
     def __len__(self) -> int:
         return len(self.records) * self.repeat
