@@ -397,7 +397,7 @@ def _photos_with_boxes(root, side_px, n=5, size=(480, 640)):
     (root / "annotations.json").write_text(json.dumps(ann))
 
 
-def test_auto_image_size_gives_small_boxes_the_pixels_they_need(tmp_path):
+def test_auto_image_size_gives_small_boxes_the_pixels_they_need(tmp_path, monkeypatch):
     """data.image_size=auto: photos of large objects stay at 256 px; boxes 10 px wide in 640 px photos
     (4 px at 256) get the smallest side where they keep 8 px, with fewer passes to train the same pixels."""
     _photos_with_boxes(tmp_path / "large" / "train", 200)
@@ -412,10 +412,9 @@ def test_auto_image_size_gives_small_boxes_the_pixels_they_need(tmp_path):
     # through the config, as train.py builds it: every split and the model's prior see the chosen size
     from hydra import compose, initialize_config_dir
 
-    from cvnets.cli import set_project_root
     from cvnets.pipeline import build_datamodule, build_task, data_shape
 
-    set_project_root(str(REPO_ROOT / "train.py"))
+    monkeypatch.setenv("PROJECT_ROOT", str(tmp_path))
     with initialize_config_dir(str(REPO_ROOT / "configs"), version_base="1.3"):
         cfg = compose("train", overrides=["task=detection", "data=coco", f"data.root={tmp_path / 'small'}"])
     datamodule = build_datamodule(cfg)
