@@ -78,6 +78,25 @@ def test_task_aligned_assignment_on_a_hand_made_case():
     assert not empty[0].any()
 
 
+def test_box_loss_stays_finite_when_a_prediction_collapses_to_a_point():
+    """torchvision's CIoU divides by the predicted height: a box of zero height (both side distances at
+    bin 0, as tiny objects pull them) gives NaN gradients there, and one NaN step ruins the weights."""
+    from torchvision.ops import complete_box_iou_loss
+
+    from cvnets.models.yolo import ciou_loss
+
+    target = torch.tensor([[8.0, 8.0, 12.0, 12.0], [6.0, 6.0, 18.0, 28.0]])
+    point = torch.tensor([[10.0, 10.0, 10.0, 10.0], [5.0, 5.0, 20.0, 30.0]], requires_grad=True)
+    complete_box_iou_loss(point, target, reduction="none").sum().backward()
+    assert point.grad[0].isnan().all()  # the failure this guards against
+    guarded = point.detach().clone().requires_grad_()
+    loss = ciou_loss(guarded, target)
+    loss.sum().backward()
+    assert guarded.grad.isfinite().all()
+    expected = complete_box_iou_loss(point.detach()[1:], target[1:], reduction="none")
+    assert loss[1].item() == pytest.approx(expected.item())  # boxes of real size: torchvision's value
+
+
 def test_select_keeps_the_best_per_class_and_pads():
     boxes = torch.tensor([[[0, 0, 10, 10], [1, 1, 10, 10], [20, 20, 30, 30]]], dtype=torch.float32)
     scores = torch.tensor([[[0.9, 0.0], [0.8, 0.7], [0.1, 0.6]]])
@@ -416,7 +435,15 @@ def test_auto_image_size_gives_small_boxes_the_pixels_they_need(tmp_path, monkey
 
     monkeypatch.setenv("PROJECT_ROOT", str(tmp_path))
     with initialize_config_dir(str(REPO_ROOT / "configs"), version_base="1.3"):
-        cfg = compose("train", overrides=["task=detection", "data=coco", f"data.root={tmp_path / 'small'}"])
+        cfg = compose(
+            "train",
+            overrides=[
+                "task=detection",
+                "data=coco",
+                f"data.root={tmp_path / 'small'}",
+                "data.image_size=auto",
+            ],
+        )
     datamodule = build_datamodule(cfg)
     assert (cfg.data.image_size, cfg.data.repeat, cfg.model.prior_size) == (512, 2, 512)
     assert datamodule.dataset("train").image_size == datamodule.dataset("val").image_size == (512, 512)

@@ -176,7 +176,7 @@ class YOLO(nn.Module):
         cls = F.binary_cross_entropy_with_logits(logits, target_scores, reduction="sum") / total
         if fg.any():
             weight = target_scores.sum(-1)[fg]
-            ciou = complete_box_iou_loss(boxes[fg], target_boxes[fg], reduction="none")
+            ciou = ciou_loss(boxes[fg], target_boxes[fg])
             box = (ciou * weight).sum() / total
             a, s = anchors.expand(fg.shape[0], -1, -1)[fg], strides.expand(fg.shape[0], -1, -1)[fg]
             t = target_boxes[fg]
@@ -193,6 +193,15 @@ class YOLO(nn.Module):
         return task_aligned_assign(
             scores, boxes, anchors, gt_boxes, gt_labels, gt_mask, self.topk, self.alpha, self.beta
         )
+
+
+def ciou_loss(pred: torch.Tensor, target: torch.Tensor, min_side: float = 1e-3) -> torch.Tensor:
+    """1 - CIoU (Zheng et al. 2020) per pair of (P, 4) pixel boxes: torchvision's, with each predicted
+    side kept at least `min_side` px. Its aspect term divides by the predicted height unguarded, so a
+    prediction whose height reaches 0 (both side distances at bin 0) gives a NaN gradient; YOLOv8 clamps
+    the same height."""
+    pred = torch.cat([pred[:, :2], torch.maximum(pred[:, 2:], pred[:, :2] + min_side)], 1)
+    return complete_box_iou_loss(pred, target, reduction="none")
 
 
 def dfl_loss(dist: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
