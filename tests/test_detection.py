@@ -76,6 +76,17 @@ def test_task_aligned_assignment_on_a_hand_made_case():
     assert (target[0, ~fg[0]] == 0).all()
     empty = task_aligned_assign(scores, pred, anchors, gt[:, :0], labels[:, :0], mask[:, :0])
     assert not empty[0].any()
+    # A batch pads the true boxes of its images with zeros; a prediction of zero area against such a pad
+    # is 0/0 in box_iou. It must not reach the targets (it made a whole batch's loss NaN in training).
+    padded = torch.cat([gt, torch.zeros(1, 1, 4)], 1)
+    pad_labels, pad_mask = torch.tensor([[0, 1, 0]]), torch.tensor([[True, True, False]])
+    collapsed = pred.clone()
+    collapsed[0, 3] = torch.tensor([28.0, 4.0, 28.0, 4.0])  # a point
+    fg2, boxes2, target2 = task_aligned_assign(
+        scores, collapsed, anchors, padded, pad_labels, pad_mask, topk=3
+    )
+    assert target2.isfinite().all() and boxes2.isfinite().all()
+    assert torch.equal(fg2, fg) and torch.equal(target2, target)  # the pad changes nothing
 
 
 def test_box_loss_stays_finite_when_a_prediction_collapses_to_a_point():

@@ -249,7 +249,11 @@ def task_aligned_assign(scores, boxes, anchors, gt_boxes, gt_labels, gt_mask, to
     x, y = anchors[:, 0], anchors[:, 1]
     g = gt_boxes[..., None, :]  # (N, M, 1, 4)
     inside = (x > g[..., 0]) & (y > g[..., 1]) & (x < g[..., 2]) & (y < g[..., 3]) & gt_mask[..., None]
-    iou = torch.stack([box_iou(gt_boxes[i], boxes[i]) for i in range(n)]).clamp_min(0) * inside
+    # a padded (all-zero) true box against a predicted box of zero area is 0/0 in box_iou: NaN, which the
+    # mask would not remove (NaN * 0) and which turned a whole batch's loss NaN; such pairs overlap 0
+    iou = (
+        torch.stack([box_iou(gt_boxes[i], boxes[i]) for i in range(n)]).nan_to_num(0.0).clamp_min(0) * inside
+    )
     score = scores.transpose(1, 2).gather(1, gt_labels[..., None].expand(-1, -1, a))  # (N, M, A)
     align = score.pow(alpha) * iou.pow(beta) * inside
     top = align.topk(min(topk, a), dim=-1).indices
