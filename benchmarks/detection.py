@@ -10,7 +10,9 @@
    `train.py task=detection data=coco data.root=...` with the defaults, scored on its val split.
 5. Peer: Ultralytics YOLOv8n from scratch (no weights) on the same procedural data in YOLO layout with the
    default run's wall time, when `ultralytics` is installed (bench extra); said plainly when it is not.
-   `python -m benchmarks.detection peer SECONDS` runs the peer alone.
+   `python -m benchmarks.detection peer SECONDS` runs the peer alone;
+   `python -m benchmarks.detection peer_photos DIR SECONDS` runs it, at its own defaults, on a COCO folder
+   with train/ and val/ (and test/), to set beside `train.py task=detection data=coco data.root=DIR`.
 """
 
 import json
@@ -19,6 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from benchmarks.common import (
@@ -36,7 +39,7 @@ from benchmarks.common import (
     write_section,
 )
 from cvnets.data.detection import ShapeBoxesDataset, collate
-from cvnets.data.formats.boxes import write_yolo
+from cvnets.data.formats.boxes import read_coco, write_yolo
 from cvnets.tasks.detection import DetectionTask
 
 RACCOON = REPO.parent / "shared" / "data" / "detection" / "raccoon"
@@ -49,35 +52,60 @@ def coco_row(name: str, m: dict) -> tuple[str, str, str]:
 
 
 def peer_yolov8n(tmp: Path, seconds: float) -> str:
-    """Ultralytics YOLOv8n from its yaml (random init) for `seconds` on the same data; test mAP."""
-    try:
-        from ultralytics import YOLO
-    except ImportError:
-        return "not run: `ultralytics` is not installed (pip install -e .[bench])"
+    """Ultralytics YOLOv8n from its yaml (random init) for `seconds` on the same procedural data."""
     names = list(ShapeBoxesDataset(1, "test").class_names)
     for split, n in (("train", 12000), ("val", 200), ("test", 500)):
         ds = ShapeBoxesDataset(n, split, seed=42, image_size=128, scene=_scene())
         write_yolo(tmp / "yolo" / split, [(f"{i:06d}", *ds.sample(i)) for i in range(n)], names)
+    return _train_yolov8n(tmp, names, seconds, imgsz=128, batch=32, workers=0)
+
+
+def peer_photos(root: Path, seconds: float, tmp: Path) -> str:
+    """YOLOv8n with Ultralytics' own defaults (640 px, batch 16, its augmentation) for `seconds` on a COCO
+    folder with train/ and val/ (and test/: scored there, else on val/, as `data=coco` does)."""
+    names: list[str] = []
+    for split in ("train", "val", "test"):
+        folder = root / (split if split != "test" or (root / "test").is_dir() else "val")
+        records, names = read_coco(folder / "annotations.json")
+        out = tmp / "yolo" / split
+        (out / "images").mkdir(parents=True), (out / "labels").mkdir()
+        for r in records:  # the photos themselves (links), labels as `class cx cy w h`, normalized
+            (out / "images" / r.path.name).symlink_to(r.path.resolve())
+            keep = ~r.crowd if len(r.crowd) else np.ones(len(r.labels), bool)
+            lines = [
+                f"{c} {(x1 + x2) / 2 / r.width:.6f} {(y1 + y2) / 2 / r.height:.6f} "
+                f"{(x2 - x1) / r.width:.6f} {(y2 - y1) / r.height:.6f}\n"
+                for (x1, y1, x2, y2), c in zip(r.boxes[keep].tolist(), r.labels[keep].tolist(), strict=True)
+            ]
+            (out / "labels" / f"{r.path.stem}.txt").write_text("".join(lines))
+    return _train_yolov8n(tmp, names, seconds)
+
+
+def _train_yolov8n(tmp: Path, names: list[str], seconds: float, **options) -> str:
+    """Train YOLOv8n from scratch on `tmp/yolo/{train,val,test}` for `seconds`; its test mAP."""
+    try:
+        from ultralytics import YOLO
+    except ImportError:
+        return "not run: `ultralytics` is not installed (pip install -e .[bench])"
     spec = {"path": str(tmp / "yolo"), "train": "train/images", "val": "val/images", "test": "test/images"}
     (tmp / "yolo.yaml").write_text(json.dumps({**spec, "names": names}))  # JSON is YAML
     model = YOLO("yolov8n.yaml")
     model.train(
         data=str(tmp / "yolo.yaml"),
-        imgsz=128,
         epochs=100,
         time=seconds / 3600,
         device="cpu",
-        workers=0,
-        batch=32,
         plots=False,
         amp=False,
         project=str(tmp),
         name="yolov8n",
         exist_ok=True,
         verbose=False,
+        **options,
     )
+    size = options.get("imgsz", 640)
     m = model.val(
-        data=str(tmp / "yolo.yaml"), split="test", imgsz=128, device="cpu", plots=False, verbose=False
+        data=str(tmp / "yolo.yaml"), split="test", imgsz=size, device="cpu", plots=False, verbose=False
     )
     return f"mAP {m.box.map:.3f} / mAP@0.5 {m.box.map50:.3f} after {seconds:.0f} s"
 
@@ -182,7 +210,10 @@ Command: `.venv/bin/python -m benchmarks.detection` — {time.strftime("%Y-%m-%d
 
 
 if __name__ == "__main__":
+    tmp = Path(tempfile.mkdtemp(prefix="cvnets-bench-peer-"))
     if sys.argv[1:2] == ["peer"]:  # the peer alone, e.g. from an environment that has ultralytics
-        print(peer_yolov8n(Path(tempfile.mkdtemp(prefix="cvnets-bench-peer-")), float(sys.argv[2])))
+        print(peer_yolov8n(tmp, float(sys.argv[2])))
+    elif sys.argv[1:2] == ["peer_photos"]:  # the peer on your photos: peer_photos DIR SECONDS
+        print(peer_photos(Path(sys.argv[2]), float(sys.argv[3]), tmp))
     else:
         sys.exit(main())
