@@ -439,7 +439,7 @@ def test_auto_image_size_gives_small_boxes_the_pixels_they_need(tmp_path, monkey
     assert small.image_size == (512, 512) and small.repeat == 2  # 10 px x 512 / 640 = 8 px; 10 x (256/512)^2
     chosen = DetectionFolderDataset.resolve_auto(str(tmp_path / "small"), "coco", repeat=10)
     assert (chosen["image_size"], chosen["repeat"]) == (512, 2) and "512 px" in chosen["why"]
-    # through the config, as train.py builds it: every split and the model's prior see the chosen size
+    # the default config, as train.py builds it: every split and the model's prior see the chosen size
     from hydra import compose, initialize_config_dir
 
     from cvnets.pipeline import build_datamodule, build_task, data_shape
@@ -451,8 +451,7 @@ def test_auto_image_size_gives_small_boxes_the_pixels_they_need(tmp_path, monkey
             overrides=[
                 "task=detection",
                 "data=coco",
-                f"data.root={tmp_path / 'small'}",
-                "data.image_size=auto",
+                f"data.root={tmp_path / 'small'}",  # data.image_size: auto is data=coco's default
             ],
         )
     datamodule = build_datamodule(cfg)
