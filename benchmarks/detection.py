@@ -210,10 +210,10 @@ Command: `.venv/bin/python -m benchmarks.detection` — {time.strftime("%Y-%m-%d
 
 
 if __name__ == "__main__":
-    tmp = Path(tempfile.mkdtemp(prefix="cvnets-bench-peer-"))
     if sys.argv[1:2] == ["peer"]:  # the peer alone, e.g. from an environment that has ultralytics
-        print(peer_yolov8n(tmp, float(sys.argv[2])))
+        print(peer_yolov8n(Path(tempfile.mkdtemp(prefix="cvnets-bench-peer-")), float(sys.argv[2])))
     elif sys.argv[1:2] == ["peer_photos"]:  # the peer on your photos: peer_photos DIR SECONDS
+        tmp = Path(tempfile.mkdtemp(prefix="cvnets-bench-peer-"))
         print(peer_photos(Path(sys.argv[2]), float(sys.argv[3]), tmp))
     else:
         sys.exit(main())
