@@ -39,7 +39,7 @@ from benchmarks.common import (
     write_section,
 )
 from cvnets.data.detection import ShapeBoxesDataset, collate
-from cvnets.data.formats.boxes import read_coco, write_yolo
+from cvnets.data.formats.boxes import read_coco, write_yolo, yolo_labels
 from cvnets.tasks.detection import DetectionTask
 
 RACCOON = REPO.parent / "shared" / "data" / "detection" / "raccoon"
@@ -72,12 +72,8 @@ def peer_photos(root: Path, seconds: float, tmp: Path) -> str:
         for r in records:  # the photos themselves (links), labels as `class cx cy w h`, normalized
             (out / "images" / r.path.name).symlink_to(r.path.resolve())
             keep = ~r.crowd if len(r.crowd) else np.ones(len(r.labels), bool)
-            lines = [
-                f"{c} {(x1 + x2) / 2 / r.width:.6f} {(y1 + y2) / 2 / r.height:.6f} "
-                f"{(x2 - x1) / r.width:.6f} {(y2 - y1) / r.height:.6f}\n"
-                for (x1, y1, x2, y2), c in zip(r.boxes[keep].tolist(), r.labels[keep].tolist(), strict=True)
-            ]
-            (out / "labels" / f"{r.path.stem}.txt").write_text("".join(lines))
+            labels = yolo_labels(r.boxes[keep], r.labels[keep], r.height, r.width)
+            (out / "labels" / f"{r.path.stem}.txt").write_text(labels)
     return _train_yolov8n(tmp, names, seconds)
 
 

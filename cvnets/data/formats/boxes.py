@@ -201,6 +201,15 @@ def write_coco(
     return path
 
 
+def yolo_labels(boxes: np.ndarray, labels: np.ndarray, height: int, width: int) -> str:
+    """A YOLO label file's text: one `class cx cy w h` line per box (x1, y1, x2, y2 pixels), normalized."""
+    return "".join(
+        f"{c} {(x1 + x2) / 2 / width:.6f} {(y1 + y2) / 2 / height:.6f} "
+        f"{(x2 - x1) / width:.6f} {(y2 - y1) / height:.6f}\n"
+        for (x1, y1, x2, y2), c in zip(boxes.tolist(), labels.tolist(), strict=True)
+    )
+
+
 def write_yolo(
     root: Path, samples: list[tuple[str, np.ndarray, np.ndarray, np.ndarray]], names: list[str]
 ) -> Path:
@@ -212,13 +221,17 @@ def write_yolo(
         Image.fromarray((np.clip(image, 0, 1) * 255).round().astype(np.uint8)).save(
             root / "images" / f"{stem}.png"
         )
-        lines = [
-            f"{c} {(x1 + x2) / 2 / w:.6f} {(y1 + y2) / 2 / h:.6f} {(x2 - x1) / w:.6f} {(y2 - y1) / h:.6f}"
-            for (x1, y1, x2, y2), c in zip(boxes.tolist(), labels.tolist(), strict=True)
-        ]
-        (root / "labels" / f"{stem}.txt").write_text("".join(line + "\n" for line in lines))
+        (root / "labels" / f"{stem}.txt").write_text(yolo_labels(boxes, labels, h, w))
     (root / "data.yaml").write_text("names: [" + ", ".join(names) + "]\n")
     return root
 
 
-__all__ = ["IMAGE_SUFFIXES", "BoxedImage", "read_coco", "read_yolo", "write_coco", "write_yolo"]
+__all__ = [
+    "IMAGE_SUFFIXES",
+    "BoxedImage",
+    "read_coco",
+    "read_yolo",
+    "write_coco",
+    "write_yolo",
+    "yolo_labels",
+]
