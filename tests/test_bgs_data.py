@@ -7,7 +7,9 @@ import torch.nn.functional as F
 from torch import nn
 
 from cvnets.data.bgs import CDnetDataset, ProceduralVideosDataset, collate
+from cvnets.data.synthetic.shapes import ObjectSpec, object_mask
 from cvnets.data.synthetic.videos import CATEGORIES, MOTION, OUTSIDE_ROI, SHADOW, VideoConfig, render_clip
+from cvnets.data.synthetic.walkers import gait_phases, parts, random_walker
 from cvnets.errors import ConfigError
 from cvnets.models import Normalize
 from cvnets.runtime.background import EMPTY_FRAMES, BackgroundModel
@@ -64,6 +66,64 @@ def test_every_clip_has_activity_in_its_temporal_roi():
     for i in range(len(CATEGORIES)):
         gt = np.stack(render_clip(cfg, 1, "test", i).groundtruth[cfg.warmup :])
         assert (gt == MOTION).any((1, 2)).mean() >= 0.7, CATEGORIES[i]
+
+
+def _figure(spec, heading, phase):
+    mask = np.zeros((80, 80), bool)
+    for part in parts(random_walker(np.random.default_rng(0), spec), (40.0, 40.0), heading, phase):
+        mask |= object_mask(part, (80, 80))
+    return mask
+
+
+def test_walkers_are_upright_and_their_legs_part_as_they_walk():
+    spec = ObjectSpec(1, (40.0, 40.0), 30.0, 1.0, 0.0)  # a figure 60 px tall
+    ys, xs = np.nonzero(_figure(spec, (1.0, 0.0), 0.0))  # mid-step, the legs pass each other
+    assert 55 <= ys.max() - ys.min() + 1 <= 62  # as tall as the spec says
+    assert (xs.max() - xs.min() + 1) < 0.4 * (ys.max() - ys.min() + 1)  # and thin
+    stride = _figure(spec, (1.0, 0.0), np.pi / 2)  # walking across the image, legs at full swing
+    bottom = np.nonzero(stride.any(1))[0].max()
+    feet = stride[bottom - 8 : bottom]  # the shins: two legs with background between them
+    runs = np.diff(np.concatenate([[0], feet.any(0).astype(int), [0]]))
+    starts, ends = np.nonzero(runs == 1)[0], np.nonzero(runs == -1)[0]
+    assert len(starts) == 2 and starts[1] - ends[0] >= 12  # a gap of a fifth of the height between them
+    facing = _figure(spec, (0.0, 1.0), np.pi / 2)  # walking towards the camera: the legs stay together
+    bottom = np.nonzero(facing.any(1))[0].max()
+    assert facing[bottom - 8 : bottom].any(0).sum() < feet.any(0).sum()
+    # the gait advances with the distance travelled, not with time: standing still, it does not
+    walker = random_walker(np.random.default_rng(1), spec)
+    centers = np.array([[0, 0], [3, 0], [3, 0], [3, 0], [9, 0]], np.float32)
+    phases = gait_phases(walker, centers)
+    assert phases[1] == phases[2] == phases[3] < phases[4]
+
+
+def test_walkers_in_clips_are_labelled_as_motion():
+    cfg = VideoConfig(size=(128, 128), frames=48, warmup=16, walkers=1.0, categories=("baseline",))
+    plain = VideoConfig(size=(128, 128), frames=48, warmup=16, walkers=0.0, categories=("baseline",))
+    thin = []
+    for c in (cfg, plain):
+        gt = np.stack(render_clip(c, 1, "test", 0).groundtruth[c.warmup :])
+        motion = (gt == MOTION) | (gt == 170)
+        assert motion.any((1, 2)).mean() >= 0.7
+        # moving regions of pedestrians are thin: more of their pixels lie on the unknown border band
+        thin.append((gt == 170).sum() / max(1, motion.sum()))
+    assert thin[0] > thin[1]
+    with pytest.raises(ValueError, match="walkers"):
+        VideoConfig(walkers=1.5)
+
+
+def test_sun_changes_the_light_locally_and_it_stays_background():
+    spreads = []
+    for sun in (1.0, 0.0):
+        cfg = VideoConfig(size=(96, 96), frames=48, warmup=16, sun=sun, walkers=0.0, categories=("baseline",))
+        spread = []
+        for i in range(6):
+            clip = render_clip(cfg, 2, "test", i)
+            first, last = (np.asarray(clip.frames[t], np.float32).mean(2) for t in (cfg.warmup, -1))
+            static = (clip.groundtruth[cfg.warmup] == 0) & (clip.groundtruth[-1] == 0)
+            change = (last - first)[static]
+            spread.append(np.percentile(change, 95) - np.percentile(change, 5))  # local, not global
+        spreads.append(np.median(spread))
+    assert spreads[0] > 2 * spreads[1] and spreads[0] > 15  # grey levels, on pixels labelled static
 
 
 def test_training_items_and_collate():

@@ -17,6 +17,8 @@ video:  # cvnets.data.synthetic.videos.VideoConfig
   max_scale: 0.45
   min_speed: 0.004   # fraction of min(H, W) per frame
   max_speed: 0.03
+  walkers: 0.4       # share of the moving objects that are pedestrians (upright, legs parting as they walk)
+  sun: 0.35          # share of the day clips where the sun goes in or out over part of the scene
   categories: [baseline, dynamicBackground, cameraJitter, shadow, intermittentObjectMotion, badWeather,
                lowFramerate, nightVideos, thermal, turbulence]
 train:

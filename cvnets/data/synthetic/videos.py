@@ -1,7 +1,8 @@
 """Procedural fixed-camera videos with CDnet 2014 ground truth, one generator setting per challenge category.
 
-A clip is a textured static scene (`textures`) in which objects of the scene generator (`shapes`) enter,
-move on smooth paths, stop, start again and leave (`motion`), composed per frame with `scenes.compose`.
+A clip is a textured static scene (`textures`) in which objects of the scene generator (`shapes`) and
+pedestrians (`walkers`: upright figures whose legs part as they walk) enter, move on smooth paths, stop,
+start again and leave (`motion`), composed per frame with `scenes.compose`.
 Ground truth uses CDnet 2014's values: 0 static, 50 hard shadow, 85 outside the region of interest,
 170 unknown (a one-pixel band around every moving object's border), 255 motion.
 
@@ -16,7 +17,10 @@ is in full view by the middle of it (the others come and go at random), so no cl
 What every clip has, because real surveillance video has it: sensor noise, JPEG compression, a slow
 drift of the light, objects from a few pixels to half the frame, some camouflaged against the background,
 faint shadows (labelled 0: they are not motion), and optionally a region of interest with a flickering
-overlay outside it. The categories (CDnet's names) add their challenge on top:
+overlay outside it. In a share of the day clips (`sun`) the sun goes in or out: the surfaces it lit
+change by their own factor within tens of frames, faster than the empty background follows (outdoors, a
+facade darkens by 70 grey levels in 200 frames), under a sharp facade edge or a drifting cloud's soft
+shadow; it is background (0). The categories (CDnet's names) add their challenge on top:
 
 | category | what the generator does |
 | --- | --- |
@@ -54,6 +58,7 @@ from cvnets.data.synthetic.scenes import (
     random_object,
 )
 from cvnets.data.synthetic.shapes import object_mask
+from cvnets.data.synthetic.walkers import Walker, gait_phases, parts, random_walker
 
 CATEGORIES: tuple[str, ...] = (
     "baseline",
@@ -82,6 +87,8 @@ class VideoConfig:
     max_scale: float = 0.45
     min_speed: float = 0.004  # fraction of min(H, W) per frame
     max_speed: float = 0.03
+    walkers: float = 0.4  # share of the moving objects that are pedestrians (`walkers`), not rigid shapes
+    sun: float = 0.35  # share of the day clips where the sun goes in or out (lit surfaces change, locally)
     categories: tuple[str, ...] = CATEGORIES
 
     def __post_init__(self) -> None:
@@ -101,6 +108,9 @@ class VideoConfig:
             raise ValueError(f"need 0 < min_scale <= max_scale <= 1, got {self.min_scale}, {self.max_scale}")
         if not 0 < self.min_speed <= self.max_speed:
             raise ValueError(f"need 0 < min_speed <= max_speed, got {self.min_speed}, {self.max_speed}")
+        for name in ("walkers", "sun"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"{name} is a share in [0, 1], got {getattr(self, name)!r}")
         cats = tuple(self.categories)
         unknown = [c for c in cats if c not in CATEGORIES]
         if not cats or unknown:
@@ -221,11 +231,14 @@ class _Plan:
     background: np.ndarray
     specs: list[ObjectSpec]
     tracks: list[Track]
+    walkers: list[Walker | None]  # per object: how it walks, None for a rigid shape
+    phases: list[np.ndarray | None]  # per object: gait phase per frame (walkers)
     shadow_offset: np.ndarray  # (dx, dy) per unit radius
     shadow_darkness: float  # 0: none
     shadow_labelled: bool
     light0: float
     light_drift: float
+    sun: tuple[np.ndarray, float, float, float, np.ndarray] | None  # (map, change, start, frames, velocity)
     gain: tuple[float, float, float]
     noise: float
     quality: int
@@ -264,7 +277,7 @@ def _plan(cfg: VideoConfig, rng: np.random.Generator, category: str) -> _Plan:
         lo, hi = lo, max(lo, min(hi, 0.18))
     frames = cfg.frames
     time_scale = float(rng.uniform(3.0, 6.0)) if category == "lowFramerate" else 1.0
-    specs, tracks = [], []
+    specs, tracks, walkers = [], [], []
     n_parked = int(category == "intermittentObjectMotion" and rng.random() < 0.7)
     for k in range(n + n_parked):
         scale = math.exp(rng.uniform(math.log(lo), math.log(hi)))
@@ -279,7 +292,10 @@ def _plan(cfg: VideoConfig, rng: np.random.Generator, category: str) -> _Plan:
             near = background[cy, cx] + rng.uniform(-0.12, 0.12, 3).astype(np.float32)
             spec = dataclasses.replace(spec, color=np.clip(near, 0, 1).astype(np.float32), texture=None)
         speed = side * math.exp(rng.uniform(math.log(cfg.min_speed), math.log(cfg.max_speed))) * time_scale
-        parked = k >= n
+        parked = k >= n  # parked objects are vehicles: rigid shapes
+        walkers.append(
+            random_walker(rng, spec, thermal) if not parked and rng.random() < cfg.walkers else None
+        )
         stop = 0
         if category == "intermittentObjectMotion" and not parked:
             stop = int(rng.integers(frames // 3, frames))
@@ -310,6 +326,18 @@ def _plan(cfg: VideoConfig, rng: np.random.Generator, category: str) -> _Plan:
         darkness, labelled = 0.0, False
     night = category == "nightVideos"
     light0 = float(rng.uniform(-0.1, 0.1))
+    sun = None
+    if not night and not thermal and rng.random() < cfg.sun:
+        # The sun goes behind a cloud (or comes out): the surfaces it lit darken (brighten) by their own
+        # factor within tens of frames, faster than the empty background follows, sharp-edged at a facade,
+        # soft under a drifting cloud's shadow. Background (0) in the ground truth, as CDnet labels it.
+        field = smooth_field(rng, canvas, int(rng.integers(2, 6)))
+        edge = float(math.exp(rng.uniform(math.log(4.0), math.log(40.0))))
+        lit = np.clip((field - rng.uniform(-0.3, 0.3)) * edge + 0.5, 0.0, 1.0).astype(np.float32)
+        change = float(rng.uniform(-0.45, -0.15) if rng.random() < 0.7 else rng.uniform(0.1, 0.3))
+        start = float(rng.uniform(cfg.warmup // 2, cfg.frames - 8))
+        velocity = rng.uniform(-0.8, 0.8, 2).astype(np.float32) * float(rng.random() < 0.5)
+        sun = (lit, change, start, float(rng.uniform(8, 40)), velocity)
     gain = tuple(float(g) for g in rng.uniform(0.9, 1.1, 3))
     if night:
         gain = tuple(float(g) * float(rng.uniform(0.35, 0.6)) for g in gain)
@@ -372,10 +400,16 @@ def _plan(cfg: VideoConfig, rng: np.random.Generator, category: str) -> _Plan:
         background=background,
         specs=specs,
         tracks=tracks,
+        walkers=walkers,
+        phases=[
+            None if wk is None else gait_phases(wk, tr.centers)
+            for wk, tr in zip(walkers, tracks, strict=True)
+        ],
         shadow_offset=shadow_offset,
         shadow_darkness=darkness,
         shadow_labelled=labelled,
         light0=light0,
+        sun=sun,
         light_drift=float(rng.uniform(-0.12, 0.12)),
         gain=gain,
         noise=noise,
@@ -391,6 +425,17 @@ def _plan(cfg: VideoConfig, rng: np.random.Generator, category: str) -> _Plan:
         thermal=thermal,
         turbulence=float(rng.uniform(0.3, 1.0)) if category == "turbulence" else 0.0,
     )
+
+
+def _shapes_at(plan: _Plan, k: int, t: int, shift: np.ndarray | None = None) -> list[ObjectSpec]:
+    """What object k draws in frame t (a shape, or a walker's parts), its centre moved by `shift`."""
+    track = plan.tracks[k]
+    c = track.centers[t] if shift is None else track.centers[t] + shift
+    center = (float(c[0]), float(c[1]))
+    walker = plan.walkers[k]
+    if walker is None:
+        return [dataclasses.replace(plan.specs[k], center=center)]
+    return parts(walker, center, tuple(track.heading[t].tolist()), float(plan.phases[k][t]))
 
 
 def _background_at(plan: _Plan, t: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -409,10 +454,13 @@ def _background_at(plan: _Plan, t: int, rng: np.random.Generator) -> tuple[np.nd
     if plan.shadow_darkness > 0:
         shade = np.zeros(plan.canvas, np.float32)
         hard = np.zeros(plan.canvas, np.float32)
-        for spec, track in zip(plan.specs, plan.tracks, strict=True):
-            c = track.centers[t] + plan.shadow_offset * spec.radius
-            caster = dataclasses.replace(spec, center=(float(c[0]), float(c[1])), aspect=spec.aspect * 0.8)
-            m = object_mask(caster, plan.canvas).astype(np.float32)
+        for k, (spec, track) in enumerate(zip(plan.specs, plan.tracks, strict=True)):
+            casters = _shapes_at(plan, k, t, plan.shadow_offset * spec.radius)
+            if plan.walkers[k] is None:  # a shape's shadow is squashed; a walker's falls as its parts
+                casters = [dataclasses.replace(c, aspect=c.aspect * 0.8) for c in casters]
+            m = np.zeros(plan.canvas, np.float32)
+            for caster in casters:
+                m[object_mask(caster, plan.canvas)] = 1.0
             if track.moving[t]:
                 hard = np.maximum(hard, m)
             shade = np.maximum(shade, m)
@@ -426,13 +474,7 @@ def _background_at(plan: _Plan, t: int, rng: np.random.Generator) -> tuple[np.nd
 def render_frame(plan: _Plan, t: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """Frame t of a planned clip: uint8 (H, W, 3) and its CDnet labels uint8 (H, W)."""
     bg, shadow = _background_at(plan, t, rng)
-    placed = [
-        (
-            dataclasses.replace(s, center=(float(tr.centers[t][0]), float(tr.centers[t][1]))),
-            bool(tr.moving[t]),
-        )
-        for s, tr in zip(plan.specs, plan.tracks, strict=True)
-    ]
+    placed = [(s, bool(tr.moving[t])) for k, tr in enumerate(plan.tracks) for s in _shapes_at(plan, k, t)]
     still = [s for s, m in placed if not m]
     if still:  # parked objects are part of the background until they move: painted first, unlit
         bg = compose(bg, still, dataclasses.replace(plan.scene, noise=0.0), rng, Lighting()).image
@@ -441,13 +483,25 @@ def render_frame(plan: _Plan, t: int, rng: np.random.Generator) -> tuple[np.ndar
     light = Lighting(brightness=drift, gain=plan.gain)
     scene = compose(bg, moving, plan.scene, rng, light)
     img, motion = scene.image, scene.class_map > 0
+    if plan.sun is not None:
+        lit, change, start, frames, velocity = plan.sun
+        ramp = min(1.0, max(0.0, (t - start) / frames))
+        if ramp > 0:
+            ramp = ramp * ramp * (3 - 2 * ramp)  # smoothstep
+            if velocity.any():  # a cloud's shadow drifts
+                lit = remap(
+                    lit,
+                    np.full(lit.shape, -velocity[0] * t, np.float32),
+                    np.full(lit.shape, -velocity[1] * t, np.float32),
+                )
+            img = img * (1.0 + np.float32(change * ramp) * lit)[..., None]
     h, w = plan.canvas
     if plan.night:
         add = np.zeros((h, w), np.float32)
         for lx, ly, r in plan.lamps:
             add += 0.5 * _glow(plan.canvas, lx, ly, r, r, 0.0)
-        for spec, track in zip(plan.specs, plan.tracks, strict=True):
-            if not track.moving[t]:
+        for spec, track, walker in zip(plan.specs, plan.tracks, plan.walkers, strict=True):
+            if not track.moving[t] or walker is not None:  # vehicles carry lights, pedestrians do not
                 continue
             (cx, cy), (hx, hy) = track.centers[t], track.heading[t]
             a = math.atan2(hy, hx)
