@@ -118,8 +118,11 @@ def test_sun_changes_the_light_locally_and_it_stays_background():
         spread = []
         for i in range(6):
             clip = render_clip(cfg, 2, "test", i)
-            first, last = (np.asarray(clip.frames[t], np.float32).mean(2) for t in (cfg.warmup, -1))
-            static = (clip.groundtruth[cfg.warmup] == 0) & (clip.groundtruth[-1] == 0)
+            # four frames averaged at each end, so sensor noise does not hide what the light does
+            first, last = (
+                np.mean(np.asarray(clip.frames[a:b], np.float32), (0, 3)) for a, b in ((16, 20), (44, 48))
+            )
+            static = np.all([g == 0 for g in clip.groundtruth[16:20] + clip.groundtruth[44:48]], 0)
             change = (last - first)[static]
             spread.append(np.percentile(change, 95) - np.percentile(change, 5))  # local, not global
         spreads.append(np.median(spread))

@@ -18,9 +18,10 @@ What every clip has, because real surveillance video has it: sensor noise, JPEG 
 drift of the light, objects from a few pixels to half the frame, some camouflaged against the background,
 faint shadows (labelled 0: they are not motion), and optionally a region of interest with a flickering
 overlay outside it. In a share of the day clips (`sun`) the sun goes in or out: the surfaces it lit
-change by their own factor within tens of frames, faster than the empty background follows (outdoors, a
-facade darkens by 70 grey levels in 200 frames), under a sharp facade edge or a drifting cloud's soft
-shadow; it is background (0). The categories (CDnet's names) add their challenge on top:
+change by their own factor (blue the least: the skylight that stays is blue) within tens of frames,
+faster than the empty background follows (outdoors, a facade darkens by 70 grey levels in 200 frames),
+under a sharp facade edge or a drifting cloud's soft shadow; it is background (0). The categories
+(CDnet's names) add their challenge on top:
 
 | category | what the generator does |
 | --- | --- |
@@ -238,7 +239,7 @@ class _Plan:
     shadow_labelled: bool
     light0: float
     light_drift: float
-    sun: tuple[np.ndarray, float, float, float, np.ndarray] | None  # (map, change, start, frames, velocity)
+    sun: tuple[np.ndarray, np.ndarray, float, float, np.ndarray] | None  # (map, RGB change, start, frames, v)
     gain: tuple[float, float, float]
     noise: float
     quality: int
@@ -334,10 +335,14 @@ def _plan(cfg: VideoConfig, rng: np.random.Generator, category: str) -> _Plan:
         field = smooth_field(rng, canvas, int(rng.integers(2, 6)))
         edge = float(math.exp(rng.uniform(math.log(4.0), math.log(40.0))))
         lit = np.clip((field - rng.uniform(-0.3, 0.3)) * edge + 0.5, 0.0, 1.0).astype(np.float32)
-        change = float(rng.uniform(-0.45, -0.15) if rng.random() < 0.7 else rng.uniform(0.1, 0.3))
+        # what the sun adds is warm, the skylight that stays is blue: blue changes least (a sunlit facade
+        # going into shade on a real video lost 48%, 45% and 39% of its red, green and blue)
+        change = float(rng.uniform(-0.55, -0.15) if rng.random() < 0.7 else rng.uniform(0.1, 0.3))
+        tint = float(rng.uniform(0.0, 0.25))
+        change_rgb = (change * np.array([1.0, 1.0 - 0.5 * tint, 1.0 - tint])).astype(np.float32)
         start = float(rng.uniform(cfg.warmup // 2, cfg.frames - 8))
         velocity = rng.uniform(-0.8, 0.8, 2).astype(np.float32) * float(rng.random() < 0.5)
-        sun = (lit, change, start, float(rng.uniform(8, 40)), velocity)
+        sun = (lit, change_rgb, start, float(rng.uniform(8, 40)), velocity)
     gain = tuple(float(g) for g in rng.uniform(0.9, 1.1, 3))
     if night:
         gain = tuple(float(g) * float(rng.uniform(0.35, 0.6)) for g in gain)
@@ -494,7 +499,7 @@ def render_frame(plan: _Plan, t: int, rng: np.random.Generator) -> tuple[np.ndar
                     np.full(lit.shape, -velocity[0] * t, np.float32),
                     np.full(lit.shape, -velocity[1] * t, np.float32),
                 )
-            img = img * (1.0 + np.float32(change * ramp) * lit)[..., None]
+            img = img * (1.0 + lit[..., None] * (change * np.float32(ramp)))
     h, w = plan.canvas
     if plan.night:
         add = np.zeros((h, w), np.float32)
