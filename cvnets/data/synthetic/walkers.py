@@ -32,7 +32,7 @@ MIN_HALF_WIDTH = 0.6  # px: thinner limbs would cover no pixel centre
 class Walker:
     """How one pedestrian looks and walks; `parts` poses it at a point of its track."""
 
-    body: ObjectSpec  # its colour and texture dress the torso and arms; its radius is half the height
+    body: ObjectSpec  # its colour dresses the torso and arms, its texture the torso; radius = half the height
     legs: np.ndarray  # float32 (3,): trouser colour
     head: np.ndarray  # float32 (3,): head colour
     width: float  # torso half-width in units of H (0.09-0.13)
@@ -77,7 +77,9 @@ def _limb(hinge: tuple[float, float], length: float, half_width: float, angle: f
     return ObjectSpec(RECTANGLE, centre, math.hypot(half, hw), hw / half, math.atan2(d[1], d[0]), color=color)
 
 
-def parts(walker: Walker, center: tuple[float, float], heading: tuple[float, float], phase: float) -> list:
+def parts(
+    walker: Walker, center: tuple[float, float], heading: tuple[float, float], phase: float
+) -> list[ObjectSpec]:
     """The walker's parts (ObjectSpecs, back to front) standing at `center` with the gait at `phase`."""
     b = walker.body
     h = 2.0 * b.radius
