@@ -83,8 +83,11 @@ def select(
     rank = torch.arange(b.shape[0], device=b.device) - (counts.cumsum(0) - counts)[b]
     keep = rank < max_detections
     found = torch.cat([boxes[b, a], score[:, None], c[:, None].to(score.dtype)], 1)
+    # A scatter, not `out[rows] = found`: traced with exactly one detection, the exporter fixes that
+    # assignment's value shape to (6,), and the graph then fails on any other count.
+    slots = (b * max_detections + rank)[keep]
     out = torch.zeros(n * max_detections, 6, dtype=boxes.dtype, device=boxes.device)
-    out[(b * max_detections + rank)[keep]] = found[keep]
+    out = out.scatter(0, slots[:, None].expand(-1, 6), found[keep])
     return out.view(n, max_detections, 6), counts.clamp(max=max_detections)
 
 
