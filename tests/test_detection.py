@@ -23,12 +23,19 @@ from cvnets.models.yolo import YOLO, task_aligned_assign
 from cvnets.models.yolov1 import YOLOv1
 from cvnets.runtime import load_model
 from cvnets.runtime.images import letterbox, letterbox_params, unletterbox_boxes
-from cvnets.tasks.detection import DetectionTask, _in_image_coordinates, select
+from cvnets.tasks.base import ExportSpec
+from cvnets.tasks.detection import DetectionTask, _in_image_coordinates, check_detections, select
 
 SMOKE = ("task=detection", "debug=smoke", "data.image_size=64", "model.width=0.125")
 # Long enough to find boxes with some confidence (an untrained net scores many overlapping boxes
-# alike, and NMS among near-equals is arbitrary); the metric and the graph at the same thresholds.
-LOW = ("trainer.max_epochs=40", "module.nms.score_threshold=0.05", "module.eval_nms.score_threshold=0.05")
+# alike, and NMS among near-equals is arbitrary); the metric and the graph at the same thresholds. Its
+# own learning rate: these 160 steps do not follow the default schedule's (2,250 steps at 0.005).
+LOW = (
+    "trainer.max_epochs=40",
+    "module.optimizer.lr=0.003",
+    "module.nms.score_threshold=0.05",
+    "module.eval_nms.score_threshold=0.05",
+)
 
 
 def test_boxes_come_from_the_visible_masks():
@@ -246,6 +253,47 @@ def test_yolo_reader_and_its_errors(tmp_path):
         DetectionFolderDataset(str(tmp_path), "all", layout="yolo", image_size=64)
 
 
+class _Candidates(torch.nn.Module):
+    """`select` behind an "image" (N, 1, A, 4 + C): per row two corner numbers, two sizes, C scores."""
+
+    def __init__(self, nms: dict) -> None:
+        super().__init__()
+        self.nms = nms
+
+    def forward(self, image: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        p = image[:, 0]
+        boxes = torch.cat([p[..., :2] * 100, p[..., :2] * 100 + 10 + p[..., 2:4] * 20], -1)
+        return select(boxes, p[..., 4:], **self.nms)
+
+
+def test_exported_nms_serves_any_count_when_traced_on_a_single_detection(tmp_path):
+    """The graph is traced on the batch-1 example. A photo with one object in it (the raccoon model)
+    once gave a graph whose shapes held that count, and its export check failed on the larger batch."""
+    nms = {"score_threshold": 0.25, "iou_threshold": 0.7, "max_detections": 20}
+    x = torch.rand(3, 1, 60, 8, generator=torch.Generator().manual_seed(0))
+    x[..., 4:] *= 0.2  # no candidate above the threshold ...
+    x[0, 0, 7, 5] = 0.9  # ... but one of the first image, the example traced
+    x[1:, 0, :30, 4:] += 0.5  # and many of the others, of all classes
+    with torch.no_grad():
+        ref, counts = _Candidates(nms)(x)
+    assert counts.tolist()[0] == 1 and min(counts.tolist()[1:]) > 5
+    spec = ExportSpec(
+        module=_Candidates(nms),
+        output_names=["detections", "num_detections"],
+        dynamic_axes={"image": {0: "batch"}, "detections": {0: "batch"}, "num_detections": {0: "batch"}},
+        metadata={},
+        check=lambda torch_out, ort_out: check_detections(torch_out, ort_out, nms),
+        examples=[x[:1], x],
+        elementwise=False,
+    )
+    export_onnx(spec, tmp_path / "m.onnx")  # runs both examples through ONNX Runtime and compares
+    import onnxruntime as ort
+
+    out = ort.InferenceSession(str(tmp_path / "m.onnx")).run(None, {"image": x[1:].numpy()})
+    assert out[1].tolist() == counts.tolist()[1:]
+    np.testing.assert_allclose(out[0], ref[1:].numpy(), atol=1e-5)
+
+
 @pytest.mark.parametrize(
     "model",
     [
@@ -340,6 +388,7 @@ def photos(tmp_path_factory):
         "data=coco",
         f"data.root={root}/coco",
         "data.image_size=64",
+        "data.repeat=10",  # the order of photos these 160 steps were set for (LOW)
         "trainer.precision=32-true",  # the same model whether or not the CPU has bf16 kernels
         f"hydra.run.dir={root}/run",
         root=root,
@@ -455,7 +504,7 @@ def test_auto_image_size_gives_small_boxes_the_pixels_they_need(tmp_path, monkey
             ],
         )
     datamodule = build_datamodule(cfg)
-    assert (cfg.data.image_size, cfg.data.repeat, cfg.model.prior_size) == (512, 2, 512)
+    assert (cfg.data.image_size, cfg.data.repeat, cfg.model.prior_size) == (512, 7, 512)  # 27 x (256/512)^2
     assert datamodule.dataset("train").image_size == datamodule.dataset("val").image_size == (512, 512)
     assert build_task(cfg, **data_shape(datamodule)).hparams.image_size == [512, 512]
 

@@ -7,7 +7,7 @@ layout: coco
 image_size: auto  # from the training boxes: 256, or up to 640 where they are small (README: Your photos)
 channels: 3
 augment: true  # box-aware flips, scale/translation and colour jitter on the training split
-repeat: 10     # passes over the training photos per epoch (each augmented afresh): ~80 in all, counted at 256 px
+repeat: 27     # passes over the training photos per epoch (each augmented afresh): ~80 in all, counted at 256 px
 mosaic: 0.0    # share of training samples tiled from four photos (YOLOv4's mosaic), then augmented
 batch_size: 16
 num_workers: auto

@@ -3,7 +3,7 @@
 # empty images (min_objects 0). Generated on the fly, item i fixed by (seed, split, i).
 _target_: cvnets.data.DataModule
 image_size: 128
-batch_size: 32
+batch_size: 16  # twice the steps of 32 for 20% more time per scene, and more mAP per second
 num_workers: auto
 mean: [0.5, 0.5, 0.5]
 std: [0.25, 0.25, 0.25]

@@ -13,7 +13,7 @@ folder:  # what data=folder reads for this task (data=coco and data=yolo say the
   channels: 3
 
 trainer:
-  max_epochs: 8
+  max_epochs: 3  # 2,250 steps of 16 scenes (docs/BENCHMARKS.md: batch 16 at lr 0.005 learns most per second)
   precision: bf16-mixed  # bf16 autocast where there are bf16 kernels (README: Precision); export stays fp32
   gradient_clip_val: 10.0
 
@@ -32,7 +32,7 @@ module:
   channels_last: true
   optimizer:
     _target_: torch.optim.AdamW
-    lr: 0.003
+    lr: 0.005
     weight_decay: 0.0005
   scheduler:
     _target_: torch.optim.lr_scheduler.OneCycleLR
