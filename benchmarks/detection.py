@@ -20,7 +20,6 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import torch
@@ -107,16 +106,15 @@ def _train_yolov8n(tmp: Path, names: list[str], seconds: float, **options) -> st
     return f"mAP {m.box.map:.3f} / mAP@0.5 {m.box.map50:.3f} after {seconds:.0f} s"
 
 
-def _data_config() -> Any:
+def _data_config() -> dict:
+    """The default run's data config (configs/data/shape_boxes.yaml) as plain data."""
     from omegaconf import OmegaConf
 
-    return OmegaConf.load(REPO / "configs/data/shape_boxes.yaml")
+    return OmegaConf.to_container(OmegaConf.load(REPO / "configs/data/shape_boxes.yaml"))
 
 
 def _scene() -> dict:
-    from omegaconf import OmegaConf
-
-    return OmegaConf.to_container(_data_config().scene)
+    return _data_config()["scene"]
 
 
 def main() -> None:
@@ -131,7 +129,7 @@ def main() -> None:
 
     task = DetectionTask.from_checkpoint(ours["dir"] / "checkpoints" / "best.ckpt")
     train = ShapeBoxesDataset(4000, "train", image_size=128, scene=_scene())
-    batch = _data_config().batch_size  # the default run's
+    batch = _data_config()["batch_size"]  # the default run's
     x, targets = collate([train[i] for i in range(batch)])
     net = task.net.train().to(memory_format=torch.channels_last)
 
