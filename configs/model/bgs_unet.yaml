@@ -1,4 +1,5 @@
-# U-Net over the 9 stacked channels (frame, empty and recent background), one logit per pixel.
+# U-Net over the stacked inputs (frame, empty and recent background, and the cues computed from them:
+# 17 channels for RGB by default, cvnets.tasks.bgs.StackedInputs), one logit per pixel.
 _target_: cvnets.models.unet.UNet
 depth: 3
 base_width: 16

@@ -44,7 +44,7 @@ def box_max(x: torch.Tensor, r: int) -> torch.Tensor:
 
 
 class StackedInputs(nn.Module):
-    """(frame, empty, recent) images in [0, 1] -> each normalized, stacked to 9 channels -> the network.
+    """(frame, empty, recent) images in [0, 1] -> each normalized, stacked with the cues below -> the network.
 
     With `signed`, three more: frame - empty background per colour channel (x4). The network could form
     them from the normalized images, but given directly they let it pool evidence over an object that
