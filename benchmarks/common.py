@@ -9,8 +9,10 @@ import statistics
 import subprocess
 import sys
 import time
+import traceback
 from collections.abc import Callable
 from pathlib import Path
+from typing import TypeVar
 
 import lightning as L
 import onnxruntime as ort
@@ -20,6 +22,8 @@ from torch.utils.data import DataLoader
 
 from cvnets.callbacks import ResumeDataPosition, SeedEveryStep
 from cvnets.data.sampler import EpochShuffleSampler
+
+T = TypeVar("T")
 
 REPO = Path(__file__).resolve().parents[1]
 DOC = REPO / "docs" / "BENCHMARKS.md"
@@ -50,6 +54,16 @@ def median_time(fn: Callable[[], object], repeats: int, warmup: int = 3) -> floa
         fn()
         times.append(time.perf_counter() - t)
     return statistics.median(times)
+
+
+def or_failure(measure: Callable[[], T]) -> T | str:
+    """`measure()`, or, when it fails, the reason as a row's text: one failed run of a long benchmark
+    must not lose the figures the others measured (its traceback is printed above the table)."""
+    try:
+        return measure()
+    except Exception as e:  # any failure of one measurement is reported, not raised
+        traceback.print_exc()
+        return f"failed: {type(e).__name__}: {e}"
 
 
 def run_train(*overrides: str, run_dir: Path) -> float:

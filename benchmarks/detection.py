@@ -1,21 +1,25 @@
 """Detection benchmarks, each measured in this one run (compare ratios; shared machines vary).
 
-    .venv/bin/python -m benchmarks.detection      # ~40 minutes on 2 CPU cores (more with the peer)
+    .venv/bin/python -m benchmarks.detection      # ~40 minutes on 2 CPU cores (~65 with the peer)
 
 1. The default `python train.py task=detection`: wall time, COCO metrics on the procedural test split,
-   val mAP over time; training FLOPs and the share of this machine's bf16 matmul peak they run at.
+   val mAP over time; training FLOPs and the share of this machine's matmul peak (at the precision the
+   run trains in) they run at.
 2. `model=yolov1` trained by the same command and epochs: the course's baseline beside the default.
 3. ONNX Runtime (the end-to-end graph, NMS inside) against PyTorch eager + torchvision NMS, batch 1.
 4. Real photos (`../shared/data/detection/raccoon`, COCO layout; development data, not the deciding set):
    `train.py task=detection data=coco data.root=...` with the defaults, scored on its val split.
 5. Peer: Ultralytics YOLOv8n from scratch (no weights) on the same procedural data in YOLO layout with the
-   default run's wall time, when `ultralytics` is installed (bench extra); said plainly when it is not.
+   default run's wall time, and on the raccoon photos at its own defaults with that run's wall time, when
+   `ultralytics` is installed (bench extra); said plainly when it is not. A run that fails is a row
+   saying why, the other figures are still written.
    `python -m benchmarks.detection peer SECONDS` runs the peer alone;
    `python -m benchmarks.detection peer_photos DIR SECONDS` runs it, at its own defaults, on a COCO folder
    with train/ and val/ (and test/), to set beside `train.py task=detection data=coco data.root=DIR`.
 """
 
 import json
+import os
 import sys
 import tempfile
 import time
@@ -32,6 +36,7 @@ from benchmarks.common import (
     framework_throughput,
     machine,
     median_time,
+    or_failure,
     peak_flops,
     table,
     timed_run,
@@ -54,6 +59,7 @@ def coco_row(name: str, m: dict) -> tuple[str, str, str]:
 def peer_yolov8n(tmp: Path, seconds: float) -> str:
     """Ultralytics YOLOv8n from its yaml (random init) for `seconds` on the same procedural data."""
     names = list(ShapeBoxesDataset(1, "test").class_names)
+    tmp.mkdir(parents=True, exist_ok=True)
     for split, n in (("train", 12000), ("val", 200), ("test", 500)):
         ds = ShapeBoxesDataset(n, split, seed=42, image_size=128, scene=_scene())
         write_yolo(tmp / "yolo" / split, [(f"{i:06d}", *ds.sample(i)) for i in range(n)], names)
@@ -79,6 +85,7 @@ def peer_photos(root: Path, seconds: float, tmp: Path) -> str:
 
 def _train_yolov8n(tmp: Path, names: list[str], seconds: float, **options) -> str:
     """Train YOLOv8n from scratch on `tmp/yolo/{train,val,test}` for `seconds`; its test mAP."""
+    os.environ.setdefault("YOLO_OFFLINE", "1")  # nothing may download (fonts, weights, telemetry)
     try:
         from ultralytics import YOLO
     except ImportError:
@@ -119,10 +126,10 @@ def _scene() -> dict:
 
 def main() -> None:
     tmp = Path(tempfile.mkdtemp(prefix="cvnets-bench-det-"))
-    ours = timed_run("task=detection", "yolo", tmp)
-    v1 = timed_run("task=detection", "yolov1", tmp, "model=yolov1")
+    ours = timed_run("task=detection", "yolo", tmp)  # every other figure needs this one
+    v1 = or_failure(lambda: timed_run("task=detection", "yolov1", tmp, "model=yolov1"))
     raccoon = (
-        timed_run("task=detection", "raccoon", tmp, "data=coco", f"data.root={RACCOON}")
+        or_failure(lambda: timed_run("task=detection", "raccoon", tmp, "data=coco", f"data.root={RACCOON}"))
         if RACCOON.is_dir()
         else None
     )
@@ -141,6 +148,8 @@ def main() -> None:
     flops_per_image = counted_flops(step, task) / batch
     fw = framework_throughput(task, train, batch, STEPS, 0, tmp)
     peak32, peak16 = peak_flops(torch.float32), peak_flops(torch.bfloat16)
+    precision = trained_precision()  # the share is of the peak at the precision the run trained in
+    peak = peak16 if precision.startswith("bf16") else peak32
 
     import onnxruntime as ort
 
@@ -150,7 +159,12 @@ def main() -> None:
         eager = 1e3 * median_time(lambda: task.detect(one, task.nms), 30)
     session = ort.InferenceSession(str(ours["dir"] / "model.onnx"), providers=["CPUExecutionProvider"])
     onnx = 1e3 * median_time(lambda: session.run(None, {"image": one.numpy()}), 30)
-    peer = peer_yolov8n(tmp, ours["curve"][-1]["seconds"])
+    peer = or_failure(lambda: peer_yolov8n(tmp / "peer", ours["curve"][-1]["seconds"]))
+    raccoon_peer = (
+        or_failure(lambda: peer_photos(RACCOON, raccoon["wall"], tmp / "raccoon_peer"))
+        if isinstance(raccoon, dict)
+        else None
+    )
 
     m = ours["test"]
     rows = [
@@ -170,7 +184,9 @@ def main() -> None:
         ),
         (
             "`model=yolov1`, same command: wall time / test mAP@0.5 / mAP",
-            f"{v1['wall']:.0f} s / {v1['test']['map_50']:.4f} / {v1['test']['map']:.4f}",
+            v1
+            if isinstance(v1, str)
+            else f"{v1['wall']:.0f} s / {v1['test']['map_50']:.4f} / {v1['test']['map']:.4f}",
             "below the default",
         ),
         ("peer Ultralytics YOLOv8n from scratch, same data and wall time", peer, ""),
@@ -182,7 +198,7 @@ def main() -> None:
         (
             "achieved FLOP/s / measured matmul peak bf16 (fp32)",
             f"{flops_per_image * fw / 1e9:.0f} GFLOP/s / {peak16 / 1e9:.0f} ({peak32 / 1e9:.0f}) GFLOP/s = "
-            f"{flops_per_image * fw / peak16:.1%} of the bf16 peak",
+            f"{flops_per_image * fw / peak:.1%} of the peak at {precision}",
             "",
         ),
         (
@@ -192,13 +208,18 @@ def main() -> None:
         ),
     ]
     if raccoon is not None:
-        r = raccoon["test"]
         rows.append(
             (
                 "raccoon photos (160 train / 40 val, real, 256 px), defaults: wall / val mAP@0.5 / mAP",
-                f"{raccoon['wall']:.0f} s / {r['map_50']:.3f} / {r['map']:.3f}",
+                raccoon
+                if isinstance(raccoon, str)
+                else "{wall:.0f} s / {test[map_50]:.3f} / {test[map]:.3f}".format(**raccoon),
                 "development set only",
             )
+        )
+    if raccoon_peer is not None:
+        rows.append(
+            ("raccoon photos, peer YOLOv8n from scratch at its defaults, same wall time", raccoon_peer, "")
         )
     md = f"""## Detection (shape scenes with boxes, YOLO-style detector)
 

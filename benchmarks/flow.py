@@ -33,6 +33,7 @@ from benchmarks.common import (
     framework_throughput,
     machine,
     median_time,
+    or_failure,
     peak_flops,
     table,
     timed_run,
@@ -150,9 +151,11 @@ def main(quick: bool = False) -> None:
     fns_task = _flownet_task(tmp)
     fns_speed = framework_throughput(fns_task, train, batch, STEPS, 0, tmp, precision=trained_precision())
     pairs = round(DATA["train"]["size"] * fns_speed / fw)
-    fns = timed_run("task=flow", "flownet_s", tmp, *fns_cfg, f"data.train.size={pairs}", *few)
+    fns = or_failure(
+        lambda: timed_run("task=flow", "flownet_s", tmp, *fns_cfg, f"data.train.size={pairs}", *few)
+    )
 
-    classical = {name: eval_method(tmp, name, *few) for name in METHODS}
+    classical = {name: or_failure(lambda name=name: eval_method(tmp, name, *few)) for name in METHODS}
 
     task = task.eval().to(memory_format=torch.contiguous_format)
     one = (a[:1], b[:1])
@@ -162,18 +165,24 @@ def main(quick: bool = False) -> None:
     feed = {"image1": one[0].numpy(), "image2": one[1].numpy()}
     onnx_ms = 1e3 * median_time(lambda: session_model.run(feed), 30)
 
-    def metrics_row(name: str, m: dict) -> tuple[str, str, str]:
+    def metrics_row(name: str, m: dict | str) -> tuple[str, str, str]:
         keys = ("epe", "px1", "px3", "px5", "fl_all", "epe_noc", "epe_occ")
         return (
             f"{name}: " + " / ".join(keys) + " / pairs/s",
-            " / ".join(f"{m[k]:.3f}" for k in keys) + f" / {m['pairs_per_second']:.0f}",
+            m
+            if isinstance(m, str)
+            else " / ".join(f"{m[k]:.3f}" for k in keys) + f" / {m['pairs_per_second']:.0f}",
             "",
         )
 
     m = pwc["test"]
     curve = ", ".join(f"{v['seconds']:.0f}: {v['val/epe']:.2f}" for v in pwc["curve"])
     achieved = f"{flops * fw / 1e9:.0f} GFLOP/s / {peak16 / 1e9:.0f} ({peak32 / 1e9:.0f}) GFLOP/s"
-    onnx_models = {"PWC-Net-lite": pwc["dir"] / "model.onnx", "FlowNetS": fns["dir"] / "model.onnx"}
+    precision = trained_precision()  # the share is of the peak at the precision the run trained in
+    peak = peak16 if precision.startswith("bf16") else peak32
+    onnx_models = {"PWC-Net-lite": pwc["dir"] / "model.onnx"}
+    if isinstance(fns, dict):
+        onnx_models["FlowNetS"] = fns["dir"] / "model.onnx"
     rows = [
         ("default `train.py task=flow` (PWC-Net-lite): wall time (train, test, export)",
          f"{pwc['wall']:.0f} s", "<= 1200 s"),
@@ -182,14 +191,14 @@ def main(quick: bool = False) -> None:
         metrics_row("PWC-Net-lite (default)", m),
         ("val EPE over time (s: px)", curve, ""),
         (f"`model=flownet_s`, same budget ({pairs} pairs): wall time / test EPE",
-         f"{fns['wall']:.0f} s / {fns['test']['epe']:.3f} px", ""),
-        metrics_row("FlowNetS", fns["test"]),
+         fns if isinstance(fns, str) else f"{fns['wall']:.0f} s / {fns['test']['epe']:.3f} px", ""),
+        metrics_row("FlowNetS", fns if isinstance(fns, str) else fns["test"]),
         *(metrics_row(f"OpenCV {name}", classical[name]) for name in METHODS),
         *real_pair_rows(onnx_models),
         ("training: FLOPs per pair (fwd + bwd) / framework / plain PyTorch loop",
          f"{flops / 1e9:.2f} GFLOP / {fw:.0f} / {plain:.0f} pairs/s ({fw / plain:.0%})", ""),
         ("achieved FLOP/s / measured matmul peak bf16 (fp32)",
-         f"{achieved} = {flops * fw / peak16:.1%} of bf16", ""),
+         f"{achieved} = {flops * fw / peak:.1%} of the peak at {precision}", ""),
         ("generator (one process) / training consumption (pairs/s)", f"{generator:.0f} / {fw:.0f}", ""),
         ("FlowNetS training speed (pairs/s, framework)", f"{fns_speed:.0f}", ""),
         (f"latency batch 1 ({SIZE[1]}x{SIZE[0]}): PyTorch eager / ONNX Runtime",
