@@ -63,6 +63,8 @@ def peer_yolov8n(tmp: Path, seconds: float) -> str:
     for split, n in (("train", 12000), ("val", 200), ("test", 500)):
         ds = ShapeBoxesDataset(n, split, seed=42, image_size=128, scene=_scene())
         write_yolo(tmp / "yolo" / split, [(f"{i:06d}", *ds.sample(i)) for i in range(n)], names)
+    # the data's 128 px; batch 32 and no loader processes read more mAP in the same time than its defaults
+    # (batch 16, loaders on the other core; docs/BENCHMARKS.md, detection)
     return _train_yolov8n(tmp, names, seconds, imgsz=128, batch=32, workers=0)
 
 
@@ -93,23 +95,27 @@ def _train_yolov8n(tmp: Path, names: list[str], seconds: float, **options) -> st
     spec = {"path": str(tmp / "yolo"), "train": "train/images", "val": "val/images", "test": "test/images"}
     (tmp / "yolo.yaml").write_text(json.dumps({**spec, "names": names}))  # JSON is YAML
     model = YOLO("yolov8n.yaml")
-    model.train(
-        data=str(tmp / "yolo.yaml"),
-        epochs=100,
-        time=seconds / 3600,
-        device="cpu",
-        plots=False,
-        amp=False,
-        project=str(tmp),
-        name="yolov8n",
-        exist_ok=True,
-        verbose=False,
-        **options,
-    )
-    size = options.get("imgsz", 640)
-    m = model.val(
-        data=str(tmp / "yolo.yaml"), split="test", imgsz=size, device="cpu", plots=False, verbose=False
-    )
+    threads = torch.get_num_threads()  # Ultralytics trains on CPU with os.cpu_count() - 1 torch threads
+    try:
+        model.train(
+            data=str(tmp / "yolo.yaml"),
+            epochs=100,
+            time=seconds / 3600,
+            device="cpu",
+            plots=False,
+            amp=False,
+            project=str(tmp),
+            name="yolov8n",
+            exist_ok=True,
+            verbose=False,
+            **options,
+        )
+        size = options.get("imgsz", 640)
+        m = model.val(
+            data=str(tmp / "yolo.yaml"), split="test", imgsz=size, device="cpu", plots=False, verbose=False
+        )
+    finally:  # its defaults are its own; this process's thread count is ours (the report names it)
+        torch.set_num_threads(threads)
     return f"mAP {m.box.map:.3f} / mAP@0.5 {m.box.map50:.3f} after {seconds:.0f} s"
 
 
