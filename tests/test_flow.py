@@ -280,7 +280,7 @@ def test_eval_ckpt_onnx_and_classical_methods_on_the_same_pairs(trained):
     onnx_m = _eval(root, "onnx", f"ckpt_path={run_dir}/model.onnx")
     for key in ("epe", "px1", "fl_all", "epe_occ"):
         assert onnx_m[key] == pytest.approx(ckpt[key], abs=1e-4)  # both float32, the same metric code
-        assert ckpt[key] == pytest.approx(metrics(run_dir)[key], rel=0.05)  # training tested in bf16
+        assert ckpt[key] == pytest.approx(metrics(run_dir)[key], abs=1e-4)  # the run tests in fp32 too
     dis = _eval(root, "dis", "method=dis_fast")
     assert dis["epe"] != ckpt["epe"] and dis["pairs_per_second"] > 0
     proc = run_entry("eval.py", *TINY, "method=nope", f"hydra.run.dir={root}/e_nope", root=root, check=False)

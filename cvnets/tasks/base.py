@@ -172,7 +172,12 @@ class VisionTask(L.LightningModule):
         self.step(batch, "val")
 
     def test_step(self, batch: Any, batch_idx: int) -> None:
-        self.step(batch, "test")
+        # The test split scores the weights as the checkpoint and the export hold them, in fp32, under any
+        # training precision: metrics.json then equals what eval.py (precision 32-true) reads from the
+        # checkpoint and, to float rounding, from the ONNX file. Validation, which only ranks checkpoints,
+        # keeps the training precision's speed.
+        with torch.autocast(self.device.type, enabled=False):
+            self.step(batch, "test")
 
     def log_epoch(self, stage: str) -> None:
         """Log what the task computes once per evaluation epoch (`stage` "val" or "test"): metrics that
