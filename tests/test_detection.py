@@ -362,12 +362,26 @@ def test_model_scales_and_yolov1_loss_is_the_papers(head, grid):
 
 @pytest.fixture(scope="module")
 def photos(tmp_path_factory):
-    """A COCO folder of 'photos': procedural scenes saved at several sizes, one greyscale, one JPEG."""
+    """A COCO folder of 'photos': procedural scenes saved at several sizes, one greyscale, one JPEG, with
+    one class ("shape") and objects of at least a quarter of the image, as a user's photos of one kind of
+    thing: a smoke-sized run learns to find them on any CPU. With five classes and objects down to 4 px,
+    the same 160 steps read mAP 0.0015 on an AVX-512 CPU where an AVX2 one read above 0.05 (their float
+    rounding differs, and a barely trained detector's scores sit at the threshold); with these, 0.16-0.26
+    over four seeds."""
     root = tmp_path_factory.mktemp("det")
     run_entry(
-        "make_dataset.py", "task=detection", f"out={root}/coco", "n=12", "data.image_size=64", root=root
+        "make_dataset.py",
+        "task=detection",
+        f"out={root}/coco",
+        "n=12",
+        "data.image_size=64",
+        "data.scene.min_scale=0.25",
+        root=root,
     )
     ann = json.loads((root / "coco/annotations.json").read_text())
+    for a in ann["annotations"]:
+        a["category_id"] = 1
+    ann["categories"] = [{"id": 1, "name": "shape"}]
     for k, im in enumerate(ann["images"]):
         f = root / "coco/images" / im["file_name"]
         w, h = [(64, 64), (96, 64), (64, 112), (80, 80)][k % 4]
@@ -403,7 +417,7 @@ def test_training_on_a_coco_folder_writes_the_run(photos):
     assert (run_dir / "model.onnx").is_file() and (run_dir / "test_predictions.png").is_file()
     info = load_model(run_dir / "model.onnx").info
     assert json.loads(info.props["cvnets.nms"])["score_threshold"] == 0.05
-    assert info.class_names == ("circle", "triangle", "rectangle", "star", "cross")
+    assert info.class_names == ("shape",)  # the COCO file's categories, not the procedural scenes' names
 
 
 def test_eval_ckpt_and_onnx_agree_and_predict_scores_like_eval(photos):
