@@ -28,9 +28,9 @@ from benchmarks.common import (
     ValidationTimer,
     counted_flops,
     cpu_autocast,
+    cpu_peaks,
     machine,
     median_time,
-    peak_flops,
     run_train,
     table,
     trained_precision,
@@ -174,9 +174,7 @@ def main() -> None:
 
     step_flops = training_flops(task.train(), collate([train[i] for i in range(batch)]))
     flops_per_frame = step_flops / (batch * train.samples_per_clip)
-    peak32, peak16 = peak_flops(torch.float32), peak_flops(torch.bfloat16)
-    precision = trained_precision()
-    peak = peak16 if precision.startswith("bf16") else peak32
+    peak32, peak16, precision, peak = cpu_peaks()
     lat = {}
     session_model = load_model(onnx_path)
     eager = task.eval()

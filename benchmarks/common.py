@@ -235,6 +235,16 @@ def table(rows: list[tuple[str, str, str]]) -> str:
     )
 
 
+def cpu_peaks() -> tuple[float, float, str, float]:
+    """This CPU's fp32 and bf16 matmul peaks, the precision the bf16-mixed defaults train at here, and the
+    peak at that precision (what a training run's achieved FLOP/s is a share of)."""
+    import torch
+
+    peak32, peak16 = peak_flops(torch.float32), peak_flops(torch.bfloat16)
+    precision = trained_precision()
+    return peak32, peak16, precision, peak16 if precision.startswith("bf16") else peak32
+
+
 def peak_flops(dtype, n: int = 1536, reps: int = 10, device: str = "cpu") -> float:
     """This machine's matmul FLOP/s in `dtype` (bf16 runs ~4x fp32 on CPUs with AMX), measured now."""
     import torch

@@ -33,11 +33,11 @@ from benchmarks.common import (
     ValidationTimer,  # noqa: F401  (named in the overrides below)
     counted_flops,
     cpu_autocast,
+    cpu_peaks,
     framework_throughput,
     machine,
     median_time,
     or_failure,
-    peak_flops,
     table,
     timed_run,
     trained_precision,
@@ -59,7 +59,6 @@ def coco_row(name: str, m: dict) -> tuple[str, str, str]:
 def peer_yolov8n(tmp: Path, seconds: float) -> str:
     """Ultralytics YOLOv8n from its yaml (random init) for `seconds` on the same procedural data."""
     names = list(ShapeBoxesDataset(1, "test").class_names)
-    tmp.mkdir(parents=True, exist_ok=True)
     for split, n in (("train", 12000), ("val", 200), ("test", 500)):
         ds = ShapeBoxesDataset(n, split, seed=42, image_size=128, scene=_scene())
         write_yolo(tmp / "yolo" / split, [(f"{i:06d}", *ds.sample(i)) for i in range(n)], names)
@@ -153,9 +152,7 @@ def main() -> None:
 
     flops_per_image = counted_flops(step, task) / batch
     fw = framework_throughput(task, train, batch, STEPS, 0, tmp)
-    peak32, peak16 = peak_flops(torch.float32), peak_flops(torch.bfloat16)
-    precision = trained_precision()  # the share is of the peak at the precision the run trained in
-    peak = peak16 if precision.startswith("bf16") else peak32
+    peak32, peak16, precision, peak = cpu_peaks()
 
     import onnxruntime as ort
 

@@ -30,11 +30,11 @@ from benchmarks.common import (
     REPO,
     counted_flops,
     cpu_autocast,
+    cpu_peaks,
     framework_throughput,
     machine,
     median_time,
     or_failure,
-    peak_flops,
     table,
     timed_run,
     trained_precision,
@@ -145,7 +145,7 @@ def main(quick: bool = False) -> None:
         multiscale_loss(preds, flow, valid, list(task.hparams.loss_weights), False).backward()
 
     flops = counted_flops(step, task) / batch
-    peak32, peak16 = peak_flops(torch.float32), peak_flops(torch.bfloat16)
+    peak32, peak16, precision, peak = cpu_peaks()
 
     fns_cfg = ("model=flownet_s",)
     fns_task = _flownet_task(tmp)
@@ -178,8 +178,6 @@ def main(quick: bool = False) -> None:
     m = pwc["test"]
     curve = ", ".join(f"{v['seconds']:.0f}: {v['val/epe']:.2f}" for v in pwc["curve"])
     achieved = f"{flops * fw / 1e9:.0f} GFLOP/s / {peak16 / 1e9:.0f} ({peak32 / 1e9:.0f}) GFLOP/s"
-    precision = trained_precision()  # the share is of the peak at the precision the run trained in
-    peak = peak16 if precision.startswith("bf16") else peak32
     onnx_models = {"PWC-Net-lite": pwc["dir"] / "model.onnx"}
     if isinstance(fns, dict):
         onnx_models["FlowNetS"] = fns["dir"] / "model.onnx"
