@@ -4,6 +4,7 @@ U-Net through the real entry points at an image size the network cannot take dir
 import json
 
 import numpy as np
+import onnx
 import pytest
 import torch
 from helpers import metrics, run_entry
@@ -12,6 +13,7 @@ from torchmetrics.classification import MulticlassJaccardIndex
 
 from cvnets.data.segmentation import SegmentationFolderDataset
 from cvnets.errors import ConfigError, DataError
+from cvnets.export import OPSET
 from cvnets.models.unet import UNet
 from cvnets.tasks.segmentation import dice_loss
 
@@ -74,6 +76,35 @@ def test_unet_sizes():
         UNet(upsampling="nearest")
     half = UNet(3, 4, depth=2, base_width=8, stem_stride=2, upsampling="transpose")
     assert half.size_multiple == 8 and half(torch.rand(1, 3, 24, 40)).shape == (1, 4, 24, 40)
+
+
+def test_half_resolution_unet_exports_its_upsample_exactly(tmp_path):
+    """The exported graph upsamples the logits by slices, not Resize (unet.upsample2x): the same values as
+    PyTorch's bilinear at any size, through the real ONNX Runtime."""
+    import onnxruntime as ort
+
+    net = UNet(3, 1, depth=1, base_width=4, stem_stride=2, upsampling="transpose").eval()  # no other Resize
+    path = tmp_path / "half.onnx"
+    axes = {"x": {0: "n", 2: "h", 3: "w"}, "y": {0: "n", 2: "h", 3: "w"}}
+    torch.onnx.export(
+        net,
+        (torch.rand(1, 3, 8, 12),),
+        path,
+        input_names=["x"],
+        output_names=["y"],
+        dynamic_axes=axes,
+        opset_version=OPSET,
+        dynamo=False,
+    )
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    assert "Resize" not in {node.op_type for node in onnx.load(path).graph.node}
+    for shape in ((1, 3, 8, 12), (2, 3, 20, 36)):
+        x = torch.rand(shape)
+        with torch.no_grad():
+            expected = net(x).numpy()
+        got = session.run(None, {"x": x.numpy()})[0]
+        assert got.shape == expected.shape == (shape[0], 1, *shape[2:])
+        np.testing.assert_allclose(got, expected, atol=1e-5)
 
 
 def test_training_at_a_size_the_unet_cannot_take_fails_first(tmp_path):

@@ -107,5 +107,25 @@ class UNet(nn.Module):
             x = up(x, skips.pop())
         logits = self.head(x)
         if self.stem_stride == 2:
-            logits = nn.functional.interpolate(logits, scale_factor=2.0, mode="bilinear", align_corners=False)
+            logits = upsample2x(logits)
         return logits
+
+
+def upsample2x(x: torch.Tensor) -> torch.Tensor:
+    """Bilinear x2 (align_corners=False). In the ONNX graph, for few channels: each axis as two weighted
+    sums of edge-padded slices, interleaved (the same values). ONNX Runtime's Resize after a conv runs in
+    its blocked channel layout (NCHWc), which pads a 1-channel map to 16 at full resolution and reorders
+    it back: on bgs's 320x240 stream the upsample, sigmoid and reorders took ~2 ms of ~17."""
+    if not torch.onnx.is_in_onnx_export() or x.shape[1] > 4:
+        return nn.functional.interpolate(x, scale_factor=2.0, mode="bilinear", align_corners=False)
+    for dim in (2, 3):  # out[2i] = 0.75 x[i] + 0.25 x[i - 1], out[2i + 1] = 0.75 x[i] + 0.25 x[i + 1]
+        n = x.shape[dim]
+        pad = (0, 0, 1, 1) if dim == 2 else (1, 1, 0, 0)
+        p = nn.functional.pad(x, pad, mode="replicate")
+        mid = 0.75 * x
+        even = mid + 0.25 * p.narrow(dim, 0, n)
+        odd = mid + 0.25 * p.narrow(dim, 2, n)
+        shape = list(x.shape)
+        shape[dim] *= 2
+        x = torch.stack([even, odd], dim + 1).reshape(shape)
+    return x

@@ -48,11 +48,10 @@ class BackgroundSubtractor:
         frame = rgb_frame(image)
         h, w = frame.shape[:2]
         empty, recent = self.background.step(frame)
-        scale = np.float32(1.0 / 255.0)
-        feed = {}
-        for name, array in zip(INPUTS, (frame.astype(np.float32) * scale, empty, recent), strict=True):
-            chw = pad_to_multiple(array.transpose(2, 0, 1), self.multiple)
-            feed[name] = chw[None]
+        # contiguous (1, 3, H, W) float32 arrays, which ONNX Runtime takes without a copy
+        chw = np.ascontiguousarray(frame.transpose(2, 0, 1)) * np.float32(1.0 / 255.0)
+        arrays = (chw, *(np.ascontiguousarray(b.transpose(2, 0, 1)) for b in (empty, recent)))
+        feed = {name: pad_to_multiple(a, self.multiple)[None] for name, a in zip(INPUTS, arrays, strict=True)}
         outputs = self.model.run(feed)
         mask = np.ascontiguousarray(outputs["mask"][0, 0, :h, :w])
         probability = np.ascontiguousarray(outputs["probability"][0, 0, :h, :w])

@@ -86,12 +86,15 @@ def rgb_frame(image: ImageLike) -> np.ndarray:
 
 
 def pad_to_multiple(array: np.ndarray, multiple: int) -> np.ndarray:
-    """Pad a (C, H, W) array at the bottom and right so H and W become multiples of `multiple`.
+    """Pad a (C, H, W) array at the bottom and right so H and W become multiples of `multiple` (the
+    array itself when they are).
 
     Edge replication, not zeros, so the padding does not look like a dark object to the model, and
     not reflection, which would mirror objects near the border and is undefined for 1-pixel images.
     """
     height, width = array.shape[1:]
+    if not (height % multiple or width % multiple):
+        return array  # already a multiple: no copy
     pad = ((0, 0), (0, -height % multiple), (0, -width % multiple))
     return np.pad(array, pad, mode="edge")
 
