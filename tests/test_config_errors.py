@@ -36,6 +36,10 @@ CASES = {
             "got -1",
         ),
     ),
+    "flow refinement scale": (
+        ("task=flow", "module.refine.scales=[3,1]"),
+        "error: module.refine {'scales': [3, 1], 'iters': 2,",
+    ),
 }
 
 

@@ -16,7 +16,7 @@ from cvnets.data.formats.flow import read_kitti_flow, write_kitti_flow
 from cvnets.data.synthetic.flow import FlowConfig, flow_pair
 from cvnets.errors import DataError
 from cvnets.metrics.flow import FlowMetrics
-from cvnets.models.flow import FlowNetS, PWCLite, _correlation, correlation, warp
+from cvnets.models.flow import FlowNetS, FlowNetwork, PWCLite, Refinement, _correlation, correlation, warp
 from cvnets.runtime import load_model
 from cvnets.runtime.flow import estimate, flow_to_color, read_flo, rescaled_flow, write_flo
 from cvnets.tasks.flow import multiscale_loss
@@ -204,6 +204,33 @@ def test_warp_by_a_whole_pixel_shift_and_zero_outside():
     flow[:, 0] = 1.0  # sample one pixel to the right
     out = warp(x, flow)
     assert torch.equal(out[..., :4], x[..., 1:]) and (out[..., 4] == 0).all()
+
+
+def _texture(h=64, w=80, seed=0):
+    """Smooth random texture in [0, 1] (a blurred noise image), 3 channels."""
+    rng = np.random.default_rng(seed)
+    x = torch.from_numpy(rng.random((1, 3, h // 4, w // 4), np.float32))
+    return torch.nn.functional.interpolate(x, size=(h, w), mode="bicubic", align_corners=False).clamp(0, 1)
+
+
+def test_refinement_recovers_a_subpixel_motion_under_a_brightness_change():
+    frame2 = _texture()
+    true = torch.zeros(1, 2, 64, 80)
+    true[:, 0], true[:, 1] = 2.6, -1.3
+    frame1 = warp(frame2, true)  # frame 1 pixel p is frame 2 at p + flow
+    frame2 = frame2 * 0.9 + 0.05  # the light changes between the frames
+    start = true + torch.tensor([1.5, -1.0]).view(1, 2, 1, 1)  # a network's guess, 1.8 px off
+    inner = (slice(None), slice(None), slice(8, -8), slice(8, -8))  # away from what leaves the frame
+    refined = Refinement()(frame1, frame2, start)
+    error = (refined - true)[inner].norm(dim=1)
+    assert error.median() < 0.1 and (start - true)[inner].norm(dim=1).median() > 1.7
+    # Identical frames: a network's spurious 1 px motion is taken back to nearly zero.
+    still = Refinement()(frame1, frame1, torch.full_like(true, 0.7))
+    assert still[inner].norm(dim=1).median() < 0.1
+    with pytest.raises(ValueError, match="powers of two"):
+        Refinement(scales=(3, 1))
+    with pytest.raises(ValueError, match="must divide"):
+        FlowNetwork(torch.nn.Identity(), PWCLite(channels=[8, 16, 32]), Refinement(scales=(16, 1)))
 
 
 @pytest.mark.parametrize("model", [PWCLite(), FlowNetS(width=0.125)])

@@ -28,6 +28,14 @@ module:
   # puts their 95th-percentile motion at this fraction of the training width (never above full size);
   # eval.py and the runtime alike (cvnets.runtime.flow.rescaled_flow). 0: always at full size.
   rescale_motion: 0.1
+  # Parameter-free coarse-to-fine Lucas-Kanade steps on the frames after the network, in eval and in the
+  # exported graph (cvnets.models.flow.Refinement; docs/BENCHMARKS.md, optical flow). null: off.
+  refine:
+    scales: [4, 2, 1]  # frame averaged over s x s blocks, coarse to fine
+    iters: 2           # Gauss-Newton steps per scale
+    radius: 2          # 5x5 window of the normal equations
+    highpass: 3        # frames minus their 7x7 mean: brightness changes are not motion
+    robust: 0.03       # Lorentzian scale of the residual (occlusions weigh little)
   channels_last: true
   optimizer:
     _target_: torch.optim.AdamW

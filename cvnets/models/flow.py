@@ -268,13 +268,97 @@ class FlowNetS(nn.Module):
         return preds[::-1]
 
 
-class FlowNetwork(nn.Module):
-    """`Normalize -> model` on each frame; `forward` gives the flow in pixels at the input resolution,
-    `predictions` the model's multi-scale outputs (finest first, flow / 20) for the loss."""
+def _box(x: torch.Tensor, r: int) -> torch.Tensor:
+    """Mean over the (2r + 1)^2 window around each pixel, of the pixels inside the image."""
+    return F.avg_pool2d(x, 2 * r + 1, 1, r, count_include_pad=False)
 
-    def __init__(self, normalize: nn.Module, model: nn.Module) -> None:
+
+def _gradients(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Central differences along x and y (edge pixels repeated)."""
+    p = F.pad(x, (1, 1, 1, 1), mode="replicate")
+    return (p[..., 1:-1, 2:] - p[..., 1:-1, :-2]) * 0.5, (p[..., 2:, 1:-1] - p[..., :-2, 1:-1]) * 0.5
+
+
+class Refinement(nn.Module):
+    """Coarse-to-fine Lucas-Kanade steps on the frames themselves after the network; no parameters.
+
+    A network trained for minutes is imprecise everywhere (px1 ~0.1 on its own test pairs), while the
+    images hold the sub-pixel answer wherever they are textured; FlowNet's "+v" variants (Dosovitskiy et
+    al. 2015) refined its flow variationally for the same reason. At each scale s in `scales` (the frames
+    averaged over s x s blocks, then high-passed: minus their mean over a (2 `highpass` + 1)^2 window, so
+    a change of brightness between the frames is not read as motion), `iters` Gauss-Newton steps: frame 2
+    warped by the current flow, the 2x2 normal equations of the brightness residual summed over the
+    colours and a (2 `radius` + 1)^2 window (gradients the mean of both frames'), damped by `damping`
+    where texture is weak, each step clipped to 1 px of its scale; residuals far above `robust` (an
+    occluded pixel, a specularity) weigh little (Lorentzian weights, Black & Anandan 1996). The flow moves
+    by the upsampled change of each scale. Plain tensor ops: it runs the same in the ONNX graph.
+    """
+
+    def __init__(
+        self,
+        scales: tuple[int, ...] = (4, 2, 1),
+        iters: int = 2,
+        radius: int = 2,
+        highpass: int = 3,
+        robust: float = 0.03,
+        damping: float = 1e-4,
+    ) -> None:
         super().__init__()
-        self.normalize, self.model = normalize, model
+        if not scales or any(not isinstance(s, int) or s < 1 or s & (s - 1) for s in scales):
+            raise ValueError(f"scales must be powers of two, got {scales!r}")
+        if iters < 1 or radius < 1 or highpass < 1 or robust <= 0 or damping <= 0:
+            raise ValueError("iters, radius and highpass must be >= 1, robust and damping > 0")
+        self.scales, self.iters, self.radius = tuple(scales), iters, radius
+        self.highpass, self.robust, self.damping = highpass, robust, damping
+
+    def forward(self, image1: torch.Tensor, image2: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
+        """image1, image2 (N, C, H, W) in [0, 1], flow (N, 2, H, W) in pixels; H, W multiples of the
+        largest scale."""
+        image1, image2, flow = image1.float(), image2.float(), flow.float()
+        for s in self.scales:
+            a, b, f = image1, image2, flow
+            if s > 1:
+                a, b, f = F.avg_pool2d(a, s), F.avg_pool2d(b, s), F.avg_pool2d(f, s) / s
+            a, b = a - _box(a, self.highpass), b - _box(b, self.highpass)
+            change = self._steps(a, b, f) - f
+            if s > 1:
+                change = (
+                    F.interpolate(change, scale_factor=float(s), mode="bilinear", align_corners=False) * s
+                )
+            flow = flow + change
+        return flow
+
+    def _steps(self, a: torch.Tensor, b: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
+        ax, ay = _gradients(a)
+        for _ in range(self.iters):
+            warped = warp(b, flow)
+            wx, wy = _gradients(warped)
+            gx, gy = (ax + wx) * 0.5, (ay + wy) * 0.5
+            residual = warped - a
+            weight = 1.0 / (1.0 + (residual / self.robust) ** 2)
+            a11, a12, a22, b1, b2 = (
+                _box((weight * x).sum(1, keepdim=True), self.radius)
+                for x in (gx * gx, gx * gy, gy * gy, -gx * residual, -gy * residual)
+            )
+            a11, a22 = a11 + self.damping, a22 + self.damping
+            det = a11 * a22 - a12 * a12
+            step = torch.cat([a22 * b1 - a12 * b2, a11 * b2 - a12 * b1], 1) / det
+            flow = flow + step.clamp(-1.0, 1.0)
+        return flow
+
+
+class FlowNetwork(nn.Module):
+    """`Normalize -> model` on each frame; `forward` gives the flow in pixels at the input resolution
+    (refined on the frames by `refinement`, when given), `predictions` the model's multi-scale outputs
+    (finest first, flow / 20) for the loss."""
+
+    def __init__(self, normalize: nn.Module, model: nn.Module, refinement: Refinement | None = None) -> None:
+        super().__init__()
+        self.normalize, self.model, self.refinement = normalize, model, refinement
+        if refinement is not None and self.size_multiple % max(refinement.scales):
+            raise ValueError(
+                f"refinement scales {refinement.scales} must divide the size multiple {self.size_multiple}"
+            )
 
     @property
     def size_multiple(self) -> int:
@@ -287,5 +371,9 @@ class FlowNetwork(nn.Module):
         """The finest prediction (at 1/`output_stride`) upsampled to the input size and scaled to pixels."""
         return upsample_flow(finest.float(), self.model.output_stride) * FLOW_SCALE
 
+    def refined(self, image1: torch.Tensor, image2: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
+        """The flow in pixels refined on the (unnormalized) frames, or as it is without a refinement."""
+        return flow if self.refinement is None else self.refinement(image1, image2, flow)
+
     def forward(self, image1: torch.Tensor, image2: torch.Tensor) -> torch.Tensor:
-        return self.to_pixels(self.predictions(image1, image2)[0])
+        return self.refined(image1, image2, self.to_pixels(self.predictions(image1, image2)[0]))

@@ -15,7 +15,7 @@ from cvnets.classical.flow import make_method
 from cvnets.errors import ConfigError, CvnetsError
 from cvnets.metrics.flow import FlowMetrics, length
 from cvnets.models import Normalize
-from cvnets.models.flow import FLOW_SCALE, FlowNetwork
+from cvnets.models.flow import FLOW_SCALE, FlowNetwork, Refinement
 from cvnets.runtime.flow import RESCALE_KEY, rescaled_flow, rescales
 from cvnets.tasks.base import ExportSpec, VisionTask, resized_examples
 from cvnets.visualize import flow_panel, save_png
@@ -79,6 +79,7 @@ class FlowTask(VisionTask):
         loss: str = "epe",
         loss_weights: list[float] = (0.005, 0.01, 0.02, 0.08, 0.32),
         rescale_motion: float = 0.1,
+        refine: dict | None = None,
         **kwargs: Any,
     ) -> None:
         super().__init__(*args, **kwargs)
@@ -96,7 +97,12 @@ class FlowTask(VisionTask):
     def build_network(self, model: dict, in_channels: int, mean: list[float], std: list[float]) -> nn.Module:
         # Any frame size: `forward` pads to the network's size multiple and crops the flow back.
         net = self.instantiate_model(model, check_size=False, in_channels=in_channels)
-        return FlowNetwork(Normalize(mean, std), net)
+        refine = self.hparams.get("refine")
+        try:
+            refinement = None if refine is None else Refinement(**refine)
+            return FlowNetwork(Normalize(mean, std), net, refinement)
+        except (TypeError, ValueError) as e:
+            raise ConfigError(f"module.refine {refine!r}: {e} (null: no refinement)") from e
 
     @property
     def size_multiple(self) -> int:
@@ -163,7 +169,10 @@ class FlowTask(VisionTask):
             h, w = image1.shape[-2:]
             a, b = self._pad(image1, image2)
             preds = self.net.predictions(a, b)
-            pred = self.net.to_pixels(preds[0])[..., :h, :w]
+            pred = self.net.to_pixels(preds[0])
+            if stage != "train":  # the refinement has no parameters: training's loss and EPE do without it
+                pred = self.net.refined(a, b, pred)
+            pred = pred[..., :h, :w]
             if rescales((h, w), *self.rescale):  # eval on larger frames: read as the runtime reads them
                 pred = self(image1, image2)
             pad = (0, a.shape[-1] - w, 0, a.shape[-2] - h)
