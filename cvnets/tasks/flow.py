@@ -169,12 +169,13 @@ class FlowTask(VisionTask):
             h, w = image1.shape[-2:]
             a, b = self._pad(image1, image2)
             preds = self.net.predictions(a, b)
-            pred = self.net.to_pixels(preds[0])
-            if stage != "train":  # the refinement has no parameters: training's loss and EPE do without it
-                pred = self.net.refined(a, b, pred)
-            pred = pred[..., :h, :w]
             if rescales((h, w), *self.rescale):  # eval on larger frames: read as the runtime reads them
                 pred = self(image1, image2)
+            else:
+                pred = self.net.to_pixels(preds[0])
+                if stage != "train":  # no parameters: training's loss and EPE do without the refinement
+                    pred = self.net.refined(a, b, pred)
+                pred = pred[..., :h, :w]
             pad = (0, a.shape[-1] - w, 0, a.shape[-2] - h)
             loss = multiscale_loss(
                 preds,
