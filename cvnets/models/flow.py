@@ -274,7 +274,8 @@ def _box(x: torch.Tensor, r: int) -> torch.Tensor:
 
 
 def _gradients(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Central differences along x and y (edge pixels repeated)."""
+    """Central differences along x and y (edge pixels repeated). kornia.filters.spatial_gradient(mode="diff")
+    gives the same values, but as a grouped conv it ran the refined 224x160 graph ~10% slower in ORT."""
     p = F.pad(x, (1, 1, 1, 1), mode="replicate")
     return (p[..., 1:-1, 2:] - p[..., 1:-1, :-2]) * 0.5, (p[..., 2:, 1:-1] - p[..., :-2, 1:-1]) * 0.5
 
