@@ -79,11 +79,12 @@ def check_against_torch(spec: ExportSpec, onnx_path: Path) -> dict[str, float]:
             "(an input the module does not use is dropped from the graph)"
         )
     worst = dict.fromkeys(spec.output_names, 0.0)
+    reference = (spec.reference or spec.module).eval().cpu()
     for example in spec.examples:
         inputs = example_inputs(spec, example)
         where = f"at batch {len(inputs[0])}, {_describe_inputs(spec.input_names, inputs)}"
         with torch.no_grad():
-            ref = [t.numpy() for t in spec.module(*inputs)]
+            ref = [t.numpy() for t in reference(*inputs)]
         feed = {
             name: np.ascontiguousarray(x.numpy()) for name, x in zip(spec.input_names, inputs, strict=True)
         }

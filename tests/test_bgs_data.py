@@ -12,6 +12,7 @@ from cvnets.data.synthetic.videos import CATEGORIES, MOTION, OUTSIDE_ROI, SHADOW
 from cvnets.data.synthetic.walkers import gait_phases, parts, random_walker
 from cvnets.errors import ConfigError
 from cvnets.models import Normalize
+from cvnets.models.unet import UNet
 from cvnets.runtime.background import EMPTY_FRAMES, BackgroundModel
 from cvnets.runtime.video import read_frames
 from cvnets.tasks.bgs import StackedInputs, box_max
@@ -247,3 +248,23 @@ def test_envelope_channel_forgives_a_camera_shake_of_up_to_the_radius():
     assert stacked(shaken, bg, bg)[0, 9, 4:-4, 4:-4].max() == 0
     assert (shaken - bg).abs().amax(1)[0, 4:-4, 4:-4].mean() > 0.2  # ... while the plain difference is large
     assert stacked(torch.full_like(bg, 2.0), bg, bg)[0, 9].min() >= 4  # a colour no neighbour has
+
+
+@pytest.mark.parametrize("cues", [(True, True, 3, True), (True, False, 0, False), (False, True, 2, True)])
+def test_export_folding_computes_the_same_logits(cues):
+    """`for_export` moves the normalization, the cues' factor and the signed differences into the first
+    conv: the same logits, borders included (the zero padding of each folded channel stays zero)."""
+    torch.manual_seed(0)
+    channels = StackedInputs.channels(3, *cues)
+    net = UNet(in_channels=channels, num_classes=1, depth=2, base_width=8, stem_stride=2)
+    for bn in (m for m in net.modules() if isinstance(m, nn.BatchNorm2d)):  # statistics far from (0, 1)
+        bn.running_mean.uniform_(-1, 1), bn.running_var.uniform_(0.5, 2), bn.weight.data.uniform_(0.5, 2)
+    stacked = StackedInputs(Normalize([0.4, 0.5, 0.6], [0.2, 0.25, 0.3]), net, *cues).eval()
+    folded = stacked.for_export()
+    assert folded.net.input_conv.in_channels == channels - 3 * int(cues[3])
+    assert stacked.net.input_conv.in_channels == channels and not stacked.folded  # the original is left alone
+    for size in ((16, 24), (40, 32)):
+        frame, empty, recent = torch.rand(3, 2, 3, *size)
+        with torch.no_grad():
+            ref, got = stacked(frame, empty, recent), folded(frame, empty, recent)
+        assert (ref - got).abs().max() < 1e-4 * ref.abs().max()

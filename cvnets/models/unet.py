@@ -93,6 +93,14 @@ class UNet(nn.Module):
         )
         self.head = nn.Conv2d(widths[0], num_classes, 1)
 
+    @property
+    def input_conv(self) -> nn.Conv2d:
+        """The first layer, the only one that sees the input channels."""
+        return self.stem[0]
+
+    def set_input_conv(self, conv: nn.Conv2d) -> None:
+        self.stem[0] = conv
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         h, w = x.shape[-2:]
         if not torch.jit.is_tracing() and (h % self.size_multiple or w % self.size_multiple):

@@ -52,6 +52,9 @@ class ExportSpec:
     # True: every float output must match PyTorch element by element within the export's tolerance.
     # False: outputs are sets whose order may differ (e.g. detections); `check` alone compares them.
     elementwise: bool = True
+    # What PyTorch runs in the self-check, when `module` is an export-time rewrite of the trained network
+    # (the same function, computed differently): the graph is then checked against what was trained.
+    reference: nn.Module | None = None
 
 
 class VisionTask(L.LightningModule):

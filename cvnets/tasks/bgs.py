@@ -1,6 +1,8 @@
 """Background subtraction: a scene-independent CNN on (frame, empty background, recent background), scored
 with CDnet 2014's metrics, and the classical methods scored by the very same code (`method=...`)."""
 
+import copy
+import functools
 import time
 from pathlib import Path
 from typing import Any
@@ -23,6 +25,7 @@ INPUT_NAMES = ["frame", "empty_background", "recent_background"]
 OUTPUT_NAMES = ["logits", "probability", "mask"]
 STAGES = ("val", "test")
 MIN_AGREEMENT = 0.9999  # fraction of pixels whose 0/255 mask ONNX Runtime and PyTorch must agree on
+CUE_SCALE = 4.0  # the cues' factor (a 64-level difference is about 1)
 
 
 def box_max(x: torch.Tensor, r: int) -> torch.Tensor:
@@ -41,6 +44,21 @@ def box_max(x: torch.Tensor, r: int) -> torch.Tensor:
     for dy in range(1, 2 * r + 1):
         out = torch.maximum(out, padded[..., dy : dy + h, :])
     return out
+
+
+def channel_max(x: torch.Tensor) -> torch.Tensor:
+    """x.amax(1, keepdim=True). In the ONNX graph: the channels split and compared in pairs, which ONNX
+    Runtime runs in a third of the time of its ReduceMax over 3 channels (0.15 against 0.4 ms at 320x240)."""
+    if torch.onnx.is_in_onnx_export():
+        return functools.reduce(torch.maximum, x.split(1, 1))
+    return x.amax(1, keepdim=True)
+
+
+def channel_sum(x: torch.Tensor) -> torch.Tensor:
+    """x.sum(1, keepdim=True); in the ONNX graph pairwise adds of the channels, as for `channel_max`."""
+    if torch.onnx.is_in_onnx_export():
+        return functools.reduce(torch.add, x.split(1, 1))
+    return x.sum(1, keepdim=True)
 
 
 class StackedInputs(nn.Module):
@@ -76,6 +94,7 @@ class StackedInputs(nn.Module):
         super().__init__()
         self.normalize, self.net, self.differences, self.distortion = normalize, net, differences, distortion
         self.radius, self.signed = envelope_radius, signed
+        self.folded = False  # True in the copy `for_export` makes
 
     @staticmethod
     def channels(
@@ -85,24 +104,63 @@ class StackedInputs(nn.Module):
         return (3 + int(signed)) * c + 2 * (int(differences) + int(distortion)) + int(envelope_radius > 0)
 
     def forward(self, frame: torch.Tensor, empty: torch.Tensor, recent: torch.Tensor) -> torch.Tensor:
-        parts = [self.normalize(frame), self.normalize(empty), self.normalize(recent)]
-        if self.signed:
-            parts.append(4 * (frame - empty))
-        if self.differences:
-            parts += [4 * (frame - bg).abs().amax(1, keepdim=True) for bg in (empty, recent)]
-        if self.distortion:
-            for bg in (empty, recent):  # a: least-squares brightness ratio, kept finite on black pixels
-                ratio = (frame * bg).sum(1, keepdim=True) / ((bg * bg).sum(1, keepdim=True) + 1e-3)
-                parts.append(4 * (frame - ratio.clamp(0, 2) * bg).abs().amax(1, keepdim=True))
-        if self.radius > 0:
-            hi = box_max(torch.maximum(empty, recent), self.radius)
-            lo = -box_max(-torch.minimum(empty, recent), self.radius)
-            parts.append(4 * (F.relu(frame - hi) + F.relu(lo - frame)).amax(1, keepdim=True))
+        images = (frame, empty, recent)
+        if self.folded:  # `for_export`: the first conv holds 1/std, CUE_SCALE and the signed differences
+            parts = [x - self.normalize.mean for x in images] + self.cues(*images)
+        else:
+            parts = [self.normalize(x) for x in images]
+            if self.signed:
+                parts.append(CUE_SCALE * (frame - empty))
+            parts += [CUE_SCALE * cue for cue in self.cues(*images)]
         if is_channels_last(frame):
             # concatenated as NHWC: a cat over dim 1 with one-channel parts comes out NCHW, and the first
             # conv converted it to channels_last in both passes (docs/BENCHMARKS.md: ~7% of a step)
             return self.net(torch.cat([p.permute(0, 2, 3, 1) for p in parts], 3).permute(0, 3, 1, 2))
         return self.net(torch.cat(parts, 1))
+
+    def cues(self, frame: torch.Tensor, empty: torch.Tensor, recent: torch.Tensor) -> list[torch.Tensor]:
+        """The one-channel cues (differences, distortion, envelope), before their factor CUE_SCALE."""
+        parts = []
+        if self.differences:
+            parts += [channel_max((frame - bg).abs()) for bg in (empty, recent)]
+        if self.distortion:
+            for bg in (empty, recent):  # a: least-squares brightness ratio, kept finite on black pixels
+                ratio = channel_sum(frame * bg) / (channel_sum(bg * bg) + 1e-3)
+                parts.append(channel_max((frame - ratio.clamp(0, 2) * bg).abs()))
+        if self.radius > 0:  # lo <= hi, so at most one of frame - hi and lo - frame is positive
+            hi = box_max(torch.maximum(empty, recent), self.radius)
+            lo = -box_max(-torch.minimum(empty, recent), self.radius)
+            parts.append(channel_max(torch.maximum(frame - hi, lo - frame)).relu())
+        return parts
+
+    def for_export(self) -> "StackedInputs":
+        """A copy for the ONNX graph that computes the same logits in fewer full-resolution passes.
+
+        Everything linear before the first conv moves into its weights: the normalization's 1/std, the
+        cues' CUE_SCALE and the signed differences (CUE_SCALE * (frame - empty) is a difference of the
+        centred images). The conv then reads the centred images and the raw cues, 3 c + cues channels
+        instead of 4 c + cues. Exact up to float rounding, borders included: the zero padding of every
+        channel it replaces is still zero. With `channel_max` and `channel_sum`, ONNX Runtime reads a
+        320x240 frame in ~17% less time (docs/BENCHMARKS.md).
+        """
+        conv = self.net.input_conv
+        if conv.padding_mode != "zeros" or conv.groups != 1:
+            raise ValueError("folding the inputs needs a zero-padded, ungrouped first conv")
+        c = self.normalize.mean.shape[1]
+        w = conv.weight.detach()
+        inv = 1.0 / self.normalize.std.view(1, c, 1, 1)
+        on_frame, on_empty, on_recent = (w[:, i * c : (i + 1) * c] * inv for i in range(3))
+        rest = w[:, 3 * c :]
+        if self.signed:
+            on_signed, rest = CUE_SCALE * rest[:, :c], rest[:, c:]
+            on_frame, on_empty = on_frame + on_signed, on_empty - on_signed
+        weight = torch.cat([on_frame, on_empty, on_recent, CUE_SCALE * rest], 1)
+        new = copy.deepcopy(conv)
+        new.in_channels, new.weight = weight.shape[1], nn.Parameter(weight)
+        folded = copy.deepcopy(self)
+        folded.net.set_input_conv(new)
+        folded.folded = True
+        return folded
 
 
 class _WithMask(nn.Module):
@@ -292,7 +350,8 @@ class BackgroundSubtractionTask(VisionTask):
 
         dims = {0: "batch", 2: "height", 3: "width"}
         return ExportSpec(
-            module=_WithMask(self.net, self.hparams.threshold),
+            module=_WithMask(self.net.for_export(), self.hparams.threshold),
+            reference=_WithMask(self.net, self.hparams.threshold),
             input_names=list(INPUT_NAMES),
             output_names=list(OUTPUT_NAMES),
             dynamic_axes={name: dims for name in INPUT_NAMES + OUTPUT_NAMES},
