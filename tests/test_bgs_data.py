@@ -238,7 +238,7 @@ def test_network_input_cues_tell_a_shadow_from_an_object():
 
 def test_envelope_channel_forgives_a_camera_shake_of_up_to_the_radius():
     x = torch.rand(2, 3, 13, 17)
-    for r in (1, 3):  # the slice implementation is max_pool2d's window, clipped at the border
+    for r in (1, 2, 3, 4):  # the slice implementation is max_pool2d's window, clipped at the border
         assert torch.equal(box_max(x, r), F.max_pool2d(x, 2 * r + 1, 1, r))
     stacked = StackedInputs(Normalize([0.5] * 3, [0.25] * 3), nn.Identity(), False, False, 3, signed=False)
     assert StackedInputs.channels(3, False, False, 3, False) == 10

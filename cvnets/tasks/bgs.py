@@ -30,20 +30,26 @@ CUE_SCALE = 4.0  # the cues' factor (a 64-level difference is about 1)
 
 def box_max(x: torch.Tensor, r: int) -> torch.Tensor:
     """Max of x over the (2r + 1)^2 window around each pixel (clipped at the border). PyTorch: a row pass
-    and a column pass of shifted slices, 10x faster on CPU than its max_pool2d at stride 1; the ONNX
-    graph: MaxPool, which ONNX Runtime runs faster than the slices. Both exact, so they agree."""
+    and a column pass over shifted slices, each window built by doubling (a 7-wide max in 3 maxima, not 6):
+    ~20x faster on CPU than its max_pool2d at stride 1. The ONNX graph: MaxPool, which ONNX Runtime runs
+    faster than the slices. Both exact, so they agree."""
     if torch.onnx.is_in_onnx_export():
         return F.max_pool2d(x, 2 * r + 1, 1, r)
-    h, w = x.shape[-2:]
-    padded = F.pad(x, (r, r, 0, 0), mode="replicate")  # edge copies never exceed the clipped window's max
-    rows = padded[..., :, 0:w]
-    for dx in range(1, 2 * r + 1):
-        rows = torch.maximum(rows, padded[..., :, dx : dx + w])
-    padded = F.pad(rows, (0, 0, r, r), mode="replicate")
-    out = padded[..., 0:h, :]
-    for dy in range(1, 2 * r + 1):
-        out = torch.maximum(out, padded[..., dy : dy + h, :])
-    return out
+    rows = _window_max(F.pad(x, (r, r, 0, 0), mode="replicate"), 2 * r + 1, 3)  # edge copies never
+    return _window_max(F.pad(rows, (0, 0, r, r), mode="replicate"), 2 * r + 1, 2)  # exceed the window's max
+
+
+def _window_max(x: torch.Tensor, n: int, dim: int) -> torch.Tensor:
+    """Max over each n consecutive elements along `dim` (length L -> L - n + 1)."""
+    k = 1  # x[i] holds the max over a window of k
+    while 2 * k <= n:
+        x = torch.maximum(x.narrow(dim, 0, x.shape[dim] - k), x.narrow(dim, k, x.shape[dim] - k))
+        k *= 2
+    if k < n:  # two overlapping windows of k cover n
+        x = torch.maximum(
+            x.narrow(dim, 0, x.shape[dim] - (n - k)), x.narrow(dim, n - k, x.shape[dim] - (n - k))
+        )
+    return x
 
 
 def channel_max(x: torch.Tensor) -> torch.Tensor:
@@ -112,11 +118,10 @@ class StackedInputs(nn.Module):
             if self.signed:
                 parts.append(CUE_SCALE * (frame - empty))
             parts += [CUE_SCALE * cue for cue in self.cues(*images)]
-        if is_channels_last(frame):
-            # concatenated as NHWC: a cat over dim 1 with one-channel parts comes out NCHW, and the first
-            # conv converted it to channels_last in both passes (docs/BENCHMARKS.md: ~7% of a step)
-            return self.net(torch.cat([p.permute(0, 2, 3, 1) for p in parts], 3).permute(0, 3, 1, 2))
-        return self.net(torch.cat(parts, 1))
+        x = torch.cat(parts, 1)  # with one-channel parts this comes out NCHW: converted once, where
+        if is_channels_last(frame):  # the first conv would convert it in both passes (docs/BENCHMARKS.md)
+            x = x.contiguous(memory_format=torch.channels_last)
+        return self.net(x)
 
     def cues(self, frame: torch.Tensor, empty: torch.Tensor, recent: torch.Tensor) -> list[torch.Tensor]:
         """The one-channel cues (differences, distortion, envelope), before their factor CUE_SCALE."""
