@@ -268,3 +268,5 @@ def test_export_folding_computes_the_same_logits(cues):
         with torch.no_grad():
             ref, got = stacked(frame, empty, recent), folded(frame, empty, recent)
         assert (ref - got).abs().max() < 1e-4 * ref.abs().max()
+    plain = StackedInputs(Normalize([0.5] * 3, [0.25] * 3), nn.Identity(), *cues)
+    assert plain.for_export() is plain  # no first conv to fold into: exported as trained

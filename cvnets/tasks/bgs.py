@@ -146,11 +146,12 @@ class StackedInputs(nn.Module):
         centred images). The conv then reads the centred images and the raw cues, 3 c + cues channels
         instead of 4 c + cues. Exact up to float rounding, borders included: the zero padding of every
         channel it replaces is still zero. With `channel_max` and `channel_sum`, ONNX Runtime reads a
-        320x240 frame in ~17% less time (docs/BENCHMARKS.md).
+        320x240 frame in ~17% less time (docs/BENCHMARKS.md). A network without a plain zero-padded
+        first conv (`input_conv`) is exported as it is.
         """
-        conv = self.net.input_conv
-        if conv.padding_mode != "zeros" or conv.groups != 1:
-            raise ValueError("folding the inputs needs a zero-padded, ungrouped first conv")
+        conv = getattr(self.net, "input_conv", None)
+        if not isinstance(conv, nn.Conv2d) or conv.padding_mode != "zeros" or conv.groups != 1:
+            return self  # nothing to fold into: the graph computes the inputs as training does
         c = self.normalize.mean.shape[1]
         w = conv.weight.detach()
         inv = 1.0 / self.normalize.std.view(1, c, 1, 1)
