@@ -103,25 +103,29 @@ def throughput(task: BackgroundSubtractionTask, dataset, batch: int, framework: 
     return frames / (time.perf_counter() - t)
 
 
-def stream_fps(onnx_path: Path, frames_dir: Path, limit: int = 300) -> tuple[float, float, tuple]:
-    """(CNN runtime frames/s, MOG2 frames/s, frame size) over the same frames, decode included."""
+def stream_fps(
+    onnx_path: Path, frames_dir: Path, limit: int = 300, rounds: int = 2
+) -> tuple[float, float, tuple]:
+    """(CNN runtime frames/s, MOG2 frames/s, frame size) over the same frames, decode included.
+
+    The better of `rounds` passes each, in turn (CNN, MOG2, CNN, ...), as the training throughput is
+    taken: one pass of this shared machine read 42-62 frames/s for the same graph within minutes.
+    """
     model = load_model(onnx_path)
-    sub = model.stream()
-    mog2 = make_method("mog2")
     files = sorted(frames_dir.iterdir())[:limit]
+    best = {"cnn": 0.0, "mog2": 0.0}
     sizes = None
-    for kind in ("cnn", "mog2"):
-        t = time.perf_counter()
-        for n, (_, frame) in enumerate(read_frames(frames_dir)):
-            if n == len(files):
-                break
-            sizes = frame.shape
-            sub.apply(frame) if kind == "cnn" else mog2.apply(frame)
-        if kind == "cnn":
-            cnn = len(files) / (time.perf_counter() - t)
-        else:
-            classical = len(files) / (time.perf_counter() - t)
-    return cnn, classical, sizes
+    for _ in range(rounds):
+        for kind in best:
+            sub = model.stream() if kind == "cnn" else make_method("mog2")  # a fresh background per pass
+            t = time.perf_counter()
+            for n, (_, frame) in enumerate(read_frames(frames_dir)):
+                if n == len(files):
+                    break
+                sizes = frame.shape
+                sub.apply(frame)
+            best[kind] = max(best[kind], len(files) / (time.perf_counter() - t))
+    return best["cnn"], best["mog2"], sizes
 
 
 def main() -> None:
