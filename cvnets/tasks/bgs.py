@@ -31,7 +31,7 @@ CUE_SCALE = 4.0  # the cues' factor (a 64-level difference is about 1)
 def box_max(x: torch.Tensor, r: int) -> torch.Tensor:
     """Max of x over the (2r + 1)^2 window around each pixel (clipped at the border). PyTorch: a row pass
     and a column pass over shifted slices, each window built by doubling (a 7-wide max in 3 maxima, not 6):
-    ~20x faster on CPU than its max_pool2d at stride 1. The ONNX graph: MaxPool, which ONNX Runtime runs
+    over 10x faster on CPU than its max_pool2d at stride 1. The ONNX graph: MaxPool, which ONNX Runtime runs
     faster than the slices. Both exact, so they agree."""
     if torch.onnx.is_in_onnx_export():
         return F.max_pool2d(x, 2 * r + 1, 1, r)
