@@ -59,6 +59,12 @@ def test_onnx_graph_takes_named_inputs(trained):
     assert [o.name for o in graph.graph.output] == ["logits", "probability", "mask"]
     meta = {p.key: p.value for p in graph.metadata_props}
     assert meta["cvnets.task"] == "bgs" and int(meta["cvnets.size_multiple"]) >= 1
+    # the graph is the fast rewrite (StackedInputs.for_export): the linear inputs folded into the first
+    # conv, 14 channels where training stacks 17, and no ReduceMax / ReduceSum over the colour channels
+    weights = {t.name: tuple(t.dims) for t in graph.graph.initializer}
+    first_conv = next(n for n in graph.graph.node if n.op_type == "Conv")
+    assert weights[first_conv.input[1]][1] == 14
+    assert not {"ReduceMax", "ReduceSum"} & {n.op_type for n in graph.graph.node}
 
 
 def _eval(root, name, *overrides, base=TINY):
