@@ -79,7 +79,7 @@ def check_against_torch(spec: ExportSpec, onnx_path: Path) -> dict[str, float]:
             "(an input the module does not use is dropped from the graph)"
         )
     worst = dict.fromkeys(spec.output_names, 0.0)
-    reference = (spec.reference or spec.module).eval().cpu()
+    reference = (spec.module if spec.reference is None else spec.reference).eval().cpu()
     for example in spec.examples:
         inputs = example_inputs(spec, example)
         where = f"at batch {len(inputs[0])}, {_describe_inputs(spec.input_names, inputs)}"
