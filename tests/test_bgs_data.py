@@ -6,6 +6,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+import cvnets.runtime.background as background_rule
 from cvnets.data.bgs import CDnetDataset, ProceduralVideosDataset, collate
 from cvnets.data.synthetic.shapes import ObjectSpec, object_mask
 from cvnets.data.synthetic.videos import CATEGORIES, MOTION, OUTSIDE_ROI, SHADOW, VideoConfig, render_clip
@@ -215,6 +216,84 @@ def test_background_model_rule():
     assert r.mean() * 255 == pytest.approx(100 + 2.0 * 10, abs=0.01)  # 2 levels per frame towards it
     with pytest.raises(ValueError, match="size changed"):
         model.step(np.zeros((5, 4, 3), np.uint8))
+
+
+def _shaking_video(shake: int, frames: int = 40, seed: int = 0):
+    """Frames of a textured scene seen by a camera that shakes by up to `shake` px, a square crossing it;
+    also each frame's true offset against frame 0 and its crop of the empty scene."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    h, w, pad = 72, 96, 8
+    scene = cv2.GaussianBlur(
+        rng.uniform(0, 255, (h + 2 * pad, w + 2 * pad, 3)).astype(np.float32), (0, 0), 1.5
+    )
+    scene = np.clip((scene - scene.mean()) * 3 + 128, 0, 255).astype(np.uint8)
+    offsets = [(0, 0)] + [
+        tuple(int(v) for v in rng.integers(-shake, shake + 1, 2)) for _ in range(frames - 1)
+    ]
+    video, empty = [], []
+    for t, (dy, dx) in enumerate(offsets):
+        crop = scene[pad + dy : pad + dy + h, pad + dx : pad + dx + w]
+        frame = crop.copy()
+        frame[20:36, 4 * t : 16 + 4 * t] = (250, 20, 20)  # a red square moving right
+        video.append(frame)
+        empty.append(crop)
+    return video, offsets, empty
+
+
+def test_background_model_registers_a_shaking_camera(monkeypatch):
+    """A camera that shakes by up to 3 px (the margin at 72 px is 4) is taken as shaken within its first
+    frames; from then on every frame is placed at its true offset (up to one constant: the canvas's own
+    origin, set by the unregistered first frames) and judged against a background of the scene there. A
+    rule that does not register (MAX_SHAKE 0) blurs and misplaces the background."""
+    video, offsets, empty = _shaking_video(3)
+    model = BackgroundModel()
+    errors, registered, drift = [], [], set()
+    for t, frame in enumerate(video):
+        e, _ = model.step(frame)
+        registered.append(model.shaken)
+        if model.shaken:
+            drift.add((model.offset[0] - offsets[t][0], model.offset[1] - offsets[t][1]))
+        if t > EMPTY_FRAMES:
+            errors.append(np.abs(e[4:-4, 4:-4] * 255 - empty[t][4:-4, 4:-4]).mean())
+    assert registered.index(True) <= 4 and all(registered[4:])
+    assert len(drift) == 1 and max(map(abs, drift.pop())) <= 1
+    assert max(errors) < 1.0  # the median of the (mostly registered) first frames is the scene itself
+    monkeypatch.setattr(background_rule, "MAX_SHAKE", 0.0)
+    fixed = BackgroundModel()
+    unregistered = [
+        np.abs(fixed.step(f)[0][4:-4, 4:-4] * 255 - empty[t][4:-4, 4:-4]).mean() for t, f in enumerate(video)
+    ]
+    assert not fixed.shaken and min(unregistered[EMPTY_FRAMES + 1 :]) > 10 * max(errors)
+
+
+def test_background_model_keeps_a_fixed_camera_still(monkeypatch):
+    """A fixed camera (the same scene, sensor noise, the light rising over the first frames, a large object
+    crossing) is never taken as shaken: the backgrounds equal, to the bit, those of the rule without
+    registration."""
+    video, _, _ = _shaking_video(0)
+    rng = np.random.default_rng(1)
+    light = [1 + 0.02 * min(t, 15) for t in range(len(video))]
+    video = [
+        np.clip(f * g + rng.normal(0, 4, f.shape), 0, 255).astype(np.uint8)
+        for f, g in zip(video, light, strict=True)
+    ]
+    for f in video[5:20]:
+        f[10:60, 30:80] = (40, 200, 60)  # an object covering a third of the frame
+    kept = BackgroundModel()
+    steps = [kept.step(f) for f in video]
+    assert not kept.shaken and kept.claims == 0 and kept.margin == 0  # after 16 frames: no canvas any more
+    early = BackgroundModel()
+    for f in video[:5]:
+        early.step(f)
+    copy = early.copy()  # snapshots carry the canvas and the decision
+    assert copy.margin == 4 and np.array_equal(copy.step(video[5])[0], early.step(video[5])[0])
+    monkeypatch.setattr(background_rule, "MAX_SHAKE", 0.0)
+    fixed = BackgroundModel()
+    for f, (e, r) in zip(video, steps, strict=True):
+        e0, r0 = fixed.step(f)
+        assert np.array_equal(e, e0) and np.array_equal(r, r0)
 
 
 def test_network_input_cues_tell_a_shadow_from_an_object():
