@@ -20,6 +20,7 @@ from PIL import Image
 from torch.utils.data import Dataset
 
 from cvnets.data.formats import cdnet
+from cvnets.data.procedural import ProceduralDataset, frame_size
 from cvnets.data.synthetic import SPLITS
 from cvnets.data.synthetic.videos import (
     CATEGORIES,
@@ -62,13 +63,6 @@ def _check_classes(class_names: Sequence[str] | None) -> list[str]:
     return list(CLASS_NAMES)
 
 
-def _size(image_size: int | Sequence[int]) -> tuple[int, int]:
-    h, w = (image_size, image_size) if isinstance(image_size, int) else tuple(image_size)
-    if h < 32 or w < 32:
-        raise ConfigError(f"data.image_size must be at least 32x32, got {h}x{w}")
-    return int(h), int(w)
-
-
 class _Stream:
     """Background-model inputs for frame t of one video, computed by running the model over frames 0..t.
 
@@ -97,7 +91,7 @@ class _Stream:
                 return frame, backgrounds
 
 
-class ProceduralVideosDataset(Dataset):
+class ProceduralVideosDataset(ProceduralDataset):
     """Procedural clips (cvnets.data.synthetic.videos), clip i fixed by (seed, split, i).
 
     `samples_per_clip` None: every frame of every clip, in order (evaluation); an integer K: item i is K
@@ -105,7 +99,7 @@ class ProceduralVideosDataset(Dataset):
     shared by its K frames.
     """
 
-    channels = 3
+    settings, settings_key, min_size = VideoConfig, "video", 32
     collate_fn = staticmethod(collate)
 
     def __init__(
@@ -118,14 +112,7 @@ class ProceduralVideosDataset(Dataset):
         video: dict | None = None,
         class_names: Sequence[str] | None = None,
     ) -> None:
-        if size < 1:
-            raise ConfigError(f"videos dataset size (clips) must be >= 1, got {size}")
-        self.size, self.split, self.seed = size, split, seed
-        self.image_size = _size(image_size)
-        try:
-            self.cfg = VideoConfig(size=self.image_size, **(video or {}))
-        except (TypeError, ValueError) as e:
-            raise ConfigError(f"data.video: {e}") from e
+        super().__init__(size, split, seed, image_size, video)
         if samples_per_clip is not None and not 1 <= samples_per_clip <= self.cfg.frames - self.cfg.warmup:
             raise ConfigError(
                 f"data samples_per_clip must be in 1..{self.cfg.frames - self.cfg.warmup} "
@@ -231,7 +218,7 @@ class CDnetDataset(Dataset):
             self.items += [(k, t) for t in frames if self.every_frame or v.in_temporal_roi(t)]
         if not self.items:
             raise DataError(f"{root}: no frame to use in split {split!r}")
-        self.image_size = _size(image_size) if image_size is not None else videos[0].size
+        self.image_size = frame_size(image_size, 32) if image_size is not None else videos[0].size
         self.resize = image_size is not None
         self._streams: dict[int, _Stream] = {}
 

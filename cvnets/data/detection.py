@@ -17,12 +17,14 @@ from torch.utils.data import Dataset
 
 from cvnets.data.formats.boxes import BoxedImage, read_coco, read_yolo, write_coco
 from cvnets.data.formats.images import in_split
+from cvnets.data.procedural import ProceduralDataset, frame_size
 from cvnets.data.synthetic.scenes import CLASS_NAMES, SceneConfig, scene_sample
 from cvnets.errors import ConfigError, DataError
 from cvnets.runtime.images import LETTERBOX_FILL, letterbox, read_image
 
 SHAPE_CLASSES = list(CLASS_NAMES[1:])  # detection has no background class
 LAYOUTS = ("coco", "yolo")
+STRIDE = 32  # the detector's coarsest stride: frame sides are multiples of it
 # image_size: auto (DetectionFolderDataset.resolve_auto): the sides tried, the box quantile, its least side
 AUTO_SIZES = tuple(range(256, 641, 64))
 AUTO_QUANTILE, AUTO_MIN_BOX = 0.2, 8.0
@@ -42,13 +44,6 @@ def _target(boxes, labels, crowd=None, params=(1.0, 0, 0), orig=(0, 0)) -> dict[
         "letterbox": torch.tensor(params, dtype=torch.float32),
         "orig_size": torch.tensor(orig, dtype=torch.int64),
     }
-
-
-def _square(image_size: int | Sequence[int]) -> tuple[int, int]:
-    h, w = (image_size, image_size) if isinstance(image_size, int) else tuple(image_size)
-    if h < 32 or w < 32 or h % 32 or w % 32:
-        raise ConfigError(f"data.image_size must be multiples of 32 (the detector's stride), got {h}x{w}")
-    return h, w
 
 
 def _check_classes(model_classes: Sequence[str] | None, data_classes: Sequence[str], where: str) -> list[str]:
@@ -92,12 +87,13 @@ def _read_split(root: str, split: str, layout: str) -> tuple[list[BoxedImage], l
     return records, names, folder
 
 
-class ShapeBoxesDataset(Dataset):
+class ShapeBoxesDataset(ProceduralDataset):
     """Shape scenes with one box per visible object, tight around its occlusion-aware rendered mask;
     item i fixed by (seed, split, i). Objects cut by the border keep the visible part's box; objects
     hidden entirely have none; `scene.min_objects: 0` gives empty images."""
 
-    channels = 3
+    settings, settings_key = SceneConfig, "scene"
+    min_size = size_multiple = STRIDE
 
     def __init__(
         self,
@@ -108,22 +104,12 @@ class ShapeBoxesDataset(Dataset):
         scene: dict | None = None,
         class_names: Sequence[str] | None = None,
     ) -> None:
-        if size < 1:
-            raise ConfigError(f"detection scenes dataset size must be >= 1, got {size}")
-        self.size, self.split, self.seed = size, split, seed
-        self.image_size = _square(image_size)
-        try:
-            self.scene = SceneConfig(size=self.image_size, **(scene or {}))
-        except (TypeError, ValueError) as e:
-            raise ConfigError(f"data.scene: {e}") from e
+        super().__init__(size, split, seed, image_size, scene)
         self.class_names = _check_classes(class_names, SHAPE_CLASSES, "shape scenes")
-
-    def __len__(self) -> int:
-        return self.size
 
     def sample(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(image HxWx3, boxes (N, 4), labels (N,)) of item i."""
-        s = scene_sample(self.seed, self.split, i, self.scene)
+        s = scene_sample(self.seed, self.split, i, self.cfg)
         boxes = np.array([o.box for o in s.objects], np.float32).reshape(-1, 4)
         return s.image, boxes, np.array([o.class_index - 1 for o in s.objects], np.int64)
 
@@ -179,7 +165,7 @@ class DetectionFolderDataset(Dataset):
             image_size, repeat = auto["image_size"], auto["repeat"]
         self.records, names, folder = _read_split(root, split, layout)
         self.class_names = _check_classes(class_names, names, str(folder))
-        self.channels, self.image_size = channels, _square(image_size)
+        self.channels, self.image_size = channels, frame_size(image_size, STRIDE, STRIDE)
         self.transform = _augmentation() if augment and split == "train" else None
         self.repeat = repeat if split == "train" else 1
         self.mosaic = mosaic if split == "train" else 0.0

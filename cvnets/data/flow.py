@@ -15,21 +15,13 @@ from torch.utils.data import Dataset
 
 from cvnets.data.formats import flow as flow_files
 from cvnets.data.formats.images import in_split, split_root
+from cvnets.data.procedural import ProceduralDataset, frame_size
 from cvnets.data.synthetic.flow import FlowConfig, flow_pair
 from cvnets.errors import ConfigError, DataError
 from cvnets.runtime.flow import write_flo
 
 Sample = tuple[tuple[torch.Tensor, torch.Tensor], torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]
 CLASS_NAMES = ("flow",)  # the task has no classes; one name keeps the shared metadata uniform
-
-
-def _size(image_size: int | Sequence[int]) -> tuple[int, int]:
-    size = (image_size, image_size) if isinstance(image_size, int) else tuple(image_size)
-    if len(size) != 2 or not all(isinstance(s, int) and s >= 16 for s in size):
-        raise ConfigError(
-            f"data.image_size must be an integer or [H, W] of integers >= 16, got {image_size!r}"
-        )
-    return size
 
 
 def _chw(image: np.ndarray) -> torch.Tensor:
@@ -50,10 +42,10 @@ def make_sample(a, b, flow, valid, occluded) -> Sample:
     )
 
 
-class ProceduralFlowDataset(Dataset):
+class ProceduralFlowDataset(ProceduralDataset):
     """Procedural pairs (cvnets.data.synthetic.flow); pair i of a split is fixed by (seed, split, i)."""
 
-    channels = 3
+    settings, settings_key = FlowConfig, "flow"
     class_names = CLASS_NAMES
 
     def __init__(
@@ -65,17 +57,7 @@ class ProceduralFlowDataset(Dataset):
         flow: dict | None = None,
         class_names: Sequence[str] | None = None,
     ) -> None:
-        if size < 1:
-            raise ConfigError(f"flow dataset size (pairs) must be >= 1, got {size}")
-        self.size, self.split, self.seed = size, split, seed
-        self.image_size = _size(image_size)
-        try:
-            self.cfg = FlowConfig(size=self.image_size, **(flow or {}))
-        except (TypeError, ValueError) as e:
-            raise ConfigError(f"data.flow: {e}") from e
-
-    def __len__(self) -> int:
-        return self.size
+        super().__init__(size, split, seed, image_size, flow)
 
     def __getitem__(self, i: int) -> Sample:
         p = flow_pair(self.seed, self.split, i, self.cfg)
@@ -123,7 +105,7 @@ class FlowFolderDataset(Dataset):
         self.pairs = [p for p in pairs if not filtered or in_split(p.key, split)]
         if not self.pairs:
             raise DataError(f"{folder}: no {self.layout} pairs for split {split!r}")
-        self.split, self.image_size = split, _size(image_size)
+        self.split, self.image_size = split, frame_size(image_size)
 
     def __len__(self) -> int:
         return len(self.pairs)

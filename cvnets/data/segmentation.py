@@ -9,17 +9,11 @@ from PIL import Image
 from torch.utils.data import Dataset
 
 from cvnets.data.formats.images import IMAGE_SUFFIXES, in_split, load_image, split_root
+from cvnets.data.procedural import ProceduralDataset, frame_size
 from cvnets.data.synthetic.scenes import CLASS_NAMES, SceneConfig, scene_sample
 from cvnets.errors import ConfigError, DataError
 
 IGNORE_INDEX = 255  # mask value that no loss or metric counts
-
-
-def _size(image_size: int | Sequence[int]) -> tuple[int, int]:
-    h, w = (image_size, image_size) if isinstance(image_size, int) else tuple(image_size)
-    if h < 16 or w < 16:
-        raise ConfigError(f"data.image_size must be at least 16x16, got {h}x{w}")
-    return h, w
 
 
 def _check_classes(model_classes: Sequence[str] | None, data_classes: Sequence[str], where: str) -> list[str]:
@@ -39,10 +33,10 @@ def write_pair(root: Path, stem: str, image: np.ndarray, mask: np.ndarray) -> No
     Image.fromarray(mask.astype(np.uint8), mode="L").save(root / "masks" / f"{stem}.png")
 
 
-class ShapeScenesDataset(Dataset):
+class ShapeScenesDataset(ProceduralDataset):
     """Textured scenes of circles, triangles, rectangles, stars, crosses; item i fixed by (seed, split, i)."""
 
-    channels = 3
+    settings, settings_key = SceneConfig, "scene"
 
     def __init__(
         self,
@@ -53,21 +47,11 @@ class ShapeScenesDataset(Dataset):
         scene: dict | None = None,
         class_names: Sequence[str] | None = None,
     ) -> None:
-        if size < 1:
-            raise ConfigError(f"scenes dataset size must be >= 1, got {size}")
-        self.size, self.split, self.seed = size, split, seed
-        self.image_size = _size(image_size)
-        try:
-            self.scene = SceneConfig(size=self.image_size, **(scene or {}))
-        except (TypeError, ValueError) as e:
-            raise ConfigError(f"data.scene: {e}") from e
+        super().__init__(size, split, seed, image_size, scene)
         self.class_names = _check_classes(class_names, CLASS_NAMES, "shape scenes")
 
-    def __len__(self) -> int:
-        return self.size
-
     def sample(self, i: int) -> tuple[np.ndarray, np.ndarray]:
-        s = scene_sample(self.seed, self.split, i, self.scene)
+        s = scene_sample(self.seed, self.split, i, self.cfg)
         return s.image, s.class_map
 
     def __getitem__(self, i: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -126,7 +110,7 @@ class SegmentationFolderDataset(Dataset):
         if not self.samples:
             raise DataError(f"{images_dir}: no images for split {split!r}")
         self.channels = channels
-        self.image_size = _size(image_size)
+        self.image_size = frame_size(image_size)
 
     def __len__(self) -> int:
         return len(self.samples)
