@@ -175,3 +175,35 @@ def test_bf16_is_taken_only_where_the_cpu_has_native_bf16():
 
     flags = set(Path("/proc/cpuinfo").read_text().split())
     assert cpu_has_bf16() == bool(flags & {"avx512_bf16", "amx_bf16"})
+
+
+def test_procedural_datasets_check_their_keys_in_one_place():
+    """Every procedural dataset takes its size, frame size and generator settings through
+    cvnets.data.procedural: a bad value names its key and what is valid."""
+    from cvnets.data.bgs import ProceduralVideosDataset
+    from cvnets.data.detection import ShapeBoxesDataset
+    from cvnets.data.flow import ProceduralFlowDataset
+    from cvnets.data.procedural import frame_size
+    from cvnets.data.segmentation import ShapeScenesDataset
+    from cvnets.errors import ConfigError
+
+    assert frame_size(40) == (40, 40) and frame_size([32, 64], 32, 32) == (32, 64)
+    with pytest.raises(
+        ConfigError, match=r"data\.image_size must be .* integers >= 32 that are multiples of 32, got 100"
+    ):
+        ShapeBoxesDataset(4, image_size=100)
+    with pytest.raises(
+        ConfigError,
+        match=r"data\.image_size must be an integer or \[H, W\] of integers >= 32, got \[24, 64\]",
+    ):
+        ProceduralVideosDataset(4, image_size=[24, 64])
+    with pytest.raises(
+        ConfigError, match=r"data\.val\.size \(items of a procedural split\) must be >= 1, got 0"
+    ):
+        ShapeScenesDataset(0, split="val")
+    with pytest.raises(ConfigError, match=r"data\.flow: .*'nope'"):
+        ProceduralFlowDataset(2, flow={"nope": 1})
+    with pytest.raises(ConfigError, match=r"data\.scene: "):
+        ShapeScenesDataset(2, scene={"min_objects": 5, "max_objects": 1})
+    scenes = ShapeBoxesDataset(3, image_size=[64, 96], scene={"max_objects": 2})
+    assert len(scenes) == 3 and scenes.cfg.size == (64, 96) and scenes.cfg.max_objects == 2
