@@ -91,7 +91,7 @@ class BackgroundModel:
         elif self.recent.shape != (h + 2 * self.margin, w + 2 * self.margin, 3):
             size = (self.recent.shape[0] - 2 * self.margin, self.recent.shape[1] - 2 * self.margin)
             raise ValueError(f"frame size changed from {size} to {frame.shape[:2]}")
-        elif self.margin and (self.shaken or self.frames_seen < EMPTY_FRAMES):
+        elif self.margin:  # a canvas: the first frames of any video, or a shaken one (a fixed one drops it)
             offset = _register(self.empty, f, self.margin, self.offset)
             if not self.shaken:  # judged against the unregistered background: does the camera shake?
                 self.claims += offset != (0, 0)
