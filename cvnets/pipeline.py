@@ -258,6 +258,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
         result["metrics"] = metrics
         if trainer.is_global_zero:
             _write_json(metrics, out / "metrics.json")
+            result["tables"] = [str(p) for p in task.save_tables(out)]
     elif best:
         task.load_state_dict(torch.load(best, map_location="cpu", weights_only=True)["state_dict"])
     if not trainer.is_global_zero:
@@ -307,6 +308,8 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
     trainer = instantiate(cfg.trainer, logger=False, callbacks=[])
     metrics = _stage_metrics(trainer.test(task, datamodule=datamodule))
     _write_json(metrics, Path(cfg.metrics_file))
+    if trainer.is_global_zero:
+        task.save_tables(Path(cfg.paths.output_dir))  # e.g. bgs: videos.csv, one row per video
     if not method and cfg.get("pictures", True) and trainer.is_global_zero:
         task.save_pictures(Path(cfg.paths.output_dir), datamodule)  # e.g. predictions, confusion matrix
     return metrics

@@ -1,7 +1,9 @@
 """Background subtraction through the real entry points: train -> export -> eval (.ckpt, .onnx, a classical
 method, a CDnet folder) -> predict on a frame folder and a video file."""
 
+import csv
 import json
+import math
 
 import numpy as np
 import onnx
@@ -45,7 +47,13 @@ def cdnet_folder(trained):
 
 def test_run_dir_and_metrics(trained):
     _, run_dir = trained
-    for name in ("checkpoints/best.ckpt", "checkpoints/last.ckpt", "model.onnx", "test_predictions.png"):
+    for name in (
+        "checkpoints/best.ckpt",
+        "checkpoints/last.ckpt",
+        "model.onnx",
+        "test_predictions.png",
+        "videos.csv",
+    ):
         assert (run_dir / name).is_file(), name
     m = metrics(run_dir)
     assert CDNET_METRICS <= set(m) and "f_measure_baseline" in m and "f_measure_dynamicBackground" in m
@@ -86,16 +94,35 @@ def test_eval_ckpt_onnx_and_a_classical_method_on_the_same_frames(trained):
     median = _eval(root, "median", "method=median")
     assert CDNET_METRICS <= set(median) and median["fps"] > 0
     assert median["f_measure"] != ckpt["f_measure"]
+    for name, m in (("ckpt", ckpt), ("median", median)):  # videos.csv: the rows the categories average
+        rows = _videos(root / f"e_{name}")
+        assert [r["video"] for r in rows] == ["baseline0000", "dynamicBackground0001"]
+        for row in rows:
+            assert int(row["tp"]) + int(row["fn"]) > 0 and row["category"] in row["video"]
+            f = float(row["f_measure"])
+            assert f == pytest.approx(m[f"f_measure_{row['category']}"], abs=1e-6)
+            assert f == pytest.approx(
+                2 * int(row["tp"]) / (2 * int(row["tp"]) + int(row["fp"]) + int(row["fn"]))
+            )
+
+
+def _videos(run_dir):
+    with (run_dir / "videos.csv").open() as f:
+        return list(csv.DictReader(f))
 
 
 def test_eval_on_a_cdnet_folder(trained, cdnet_folder):
     root, run_dir = trained
     assert (cdnet_folder / "baseline" / "baseline0000" / "temporalROI.txt").read_text().split() == ["7", "20"]
     folder = ("task=bgs", *SMOKE, "data=cdnet", f"data.root={cdnet_folder}")
-    onnx_m = _eval(root, "cdnet_onnx", f"ckpt_path={run_dir}/model.onnx", base=folder)
+    whole = "trainer.limit_test_batches=1.0"  # every frame of both videos (debug=smoke stops at 2 batches)
+    onnx_m = _eval(root, "cdnet_onnx", f"ckpt_path={run_dir}/model.onnx", whole, base=folder)
     vibe = _eval(root, "cdnet_vibe", "method=vibe", base=folder)
     assert {"f_measure_baseline", "f_measure_dynamicBackground"} <= set(onnx_m) & set(vibe)
     assert 0 <= vibe["f_measure"] <= 1
+    rows = _videos(root / "e_cdnet_onnx")  # a CDnet folder's videos by <category>/<video>
+    assert [r["video"] for r in rows] == ["baseline/baseline0000", "dynamicBackground/dynamicBackground0001"]
+    assert all(not math.isnan(float(r["f_measure"])) for r in rows)
 
 
 def test_cdnet_folder_errors(trained, tmp_path):

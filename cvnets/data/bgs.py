@@ -212,6 +212,7 @@ class CDnetDataset(Dataset):
         self.every_frame = split != "train" if every_frame is None else every_frame
         self.videos = videos
         self.video_categories = [v.category for v in videos]
+        self.video_names = [f"{v.category}/{v.name}" for v in videos]
         self.items: list[tuple[int, int]] = []
         for k, v in enumerate(videos):
             frames = range(len(v.frames))

@@ -248,6 +248,11 @@ class VisionTask(L.LightningModule):
         """Write PNGs worth looking at after training; returns their paths."""
         return []
 
+    def save_tables(self, output_dir: Path) -> list[Path]:
+        """Write the last test epoch's per-item results (CSV, e.g. one row per video) beside metrics.json;
+        returns their paths. Called on the global-zero process after testing (train.py, eval.py)."""
+        return []
+
     @classmethod
     def from_checkpoint(cls, path: str | Path) -> Self:
         """Rebuild a task from a checkpoint outside the Trainer (plain data only: weights_only=True)."""

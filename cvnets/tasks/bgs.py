@@ -2,6 +2,7 @@
 with CDnet 2014's metrics, and the classical methods scored by the very same code (`method=...`)."""
 
 import copy
+import csv
 import functools
 import time
 from pathlib import Path
@@ -242,6 +243,8 @@ class BackgroundSubtractionTask(VisionTask):
         self._method: tuple[int, Any] | None = None
         self.metric: CDnetMetrics | None = None
         self._timing = [0, 0.0]  # frames, seconds in the network or method
+        self._video_names: list[str] = []
+        self._per_video: list[dict[str, Any]] = []  # the last test epoch's rows (videos.csv)
 
     def build_network(self, model: dict, in_channels: int, mean: list[float], std: list[float]) -> nn.Module:
         # Any frame size: `forward` pads to the network's size multiple and crops the logits back.
@@ -326,6 +329,7 @@ class BackgroundSubtractionTask(VisionTask):
     def _start(self, stage: str) -> None:
         ds = self.trainer.datamodule.dataset(stage)
         self.metric = CDnetMetrics(ds.video_categories).to(self.device)
+        self._video_names = list(getattr(ds, "video_names", range(len(ds.video_categories))))
         self._method, self._timing = None, [0, 0.0]
 
     def on_validation_epoch_start(self) -> None:
@@ -342,7 +346,27 @@ class BackgroundSubtractionTask(VisionTask):
             self.log(f"{stage}/{name}", float(value), prog_bar=name == "f_measure")
         if stage == "test" and self._timing[1] > 0:
             self.log("test/fps", self._timing[0] / self._timing[1])
+        if stage == "test":
+            with self.metric.sync_context():  # every process's counts, as compute() saw them
+                rows = self.metric.per_video()
+            for row in rows:
+                row["video"] = str(self._video_names[row["video"]])
+            self._per_video = rows
         self.metric = None
+
+    def save_tables(self, output_dir: Path) -> list[Path]:
+        """videos.csv: CDnet's counts and metrics of every test video (empty cells where undefined), the
+        per-video table CDnet's own evaluation reports; the categories and the headline average these."""
+        if not self._per_video:
+            return []
+        path = Path(output_dir) / "videos.csv"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with path.open("w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(self._per_video[0]))
+            writer.writeheader()
+            for row in self._per_video:
+                writer.writerow({k: "" if isinstance(v, float) and v != v else v for k, v in row.items()})
+        return [path]
 
     # ------------------------------------------------------------------------------------------- export
     def base_metadata(self) -> dict[str, str]:
