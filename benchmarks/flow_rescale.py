@@ -8,7 +8,12 @@ beside them: scikit-image's real stereo pair at full, 1/2 and 1/4 size (bench ex
 procedural test pairs at 1x, 1.5x and 2x the training width with the default motions (a fraction of the
 width, so larger frames move more pixels) and with smaller ones (as many pixels as in training, half as
 many, and Middlebury-like motions of at most ~16 px at 640x480), where reading at full size should win,
-and KITTI-shaped road frames (1248x384) with motions up to 100 and 37 px.
+and KITTI-shaped road frames (1248x384) with motions up to 100 and 37 px. Last, real textures with exact
+small motions: scikit-image's photos (the stereo pair's left view, an indoor scene, among them) each
+moved by a random homography whose corners move by up to 2, 5 or 10 px, frame 2 rendered by OpenCV's
+bicubic warp with sensor noise; the flow is exact wherever the point stays in view. Middlebury's indoor
+pairs move by a few pixels over real textures: where a network trained on procedural textures is least
+precise and the classical methods most.
 """
 
 import sys
@@ -32,6 +37,42 @@ METHODS = ("dis_medium", "farneback")
 
 def _chw(flow: np.ndarray) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(flow.transpose(2, 0, 1)))[None]
+
+
+def homography_pair(image: np.ndarray, corner_motion: float, rng: np.random.Generator):
+    """(frame1, frame2, flow (2, H, W), valid (H, W)): `image` moved by a random homography whose four
+    corners move by up to `corner_motion` px; frame 2 is the bicubic warp plus sensor noise (sigma 1.5
+    grey levels), so the flow of each frame-1 pixel is exact, valid where it lands inside frame 2."""
+    import cv2
+
+    h, w = image.shape[:2]
+    src = np.float32([[0, 0], [w - 1, 0], [w - 1, h - 1], [0, h - 1]])
+    angle = rng.uniform(0, 2 * np.pi, 4)
+    radius = corner_motion * np.sqrt(rng.uniform(0.25, 1.0, 4))
+    dst = src + np.stack([np.cos(angle), np.sin(angle)], 1).astype(np.float32) * radius[:, None]
+    m = cv2.getPerspectiveTransform(src, dst.astype(np.float32))
+    moved = cv2.warpPerspective(image, m, (w, h), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
+    noise = rng.normal(0, 1.5, moved.shape)
+    frame2 = np.clip(moved + noise, 0, 255).astype(np.uint8)
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float64)
+    q = np.stack([xs, ys, np.ones_like(xs)], -1) @ m.T
+    qx, qy = q[..., 0] / q[..., 2], q[..., 1] / q[..., 2]
+    flow = np.stack([qx - xs, qy - ys]).astype(np.float32)
+    valid = (qx >= 0) & (qx <= w - 1) & (qy >= 0) & (qy <= h - 1)
+    return image, frame2, torch.from_numpy(flow), torch.from_numpy(valid)
+
+
+def real_textures():
+    """scikit-image's RGB photos at 480 px on their longer side, on the 16-px grid: the stereo pair's left
+    view (an indoor scene), a cat, a coffee cup, a rocket, an astronaut."""
+    import cv2
+    from skimage import data
+
+    photos = [data.stereo_motorcycle()[0], data.chelsea(), data.coffee(), data.rocket(), data.astronaut()]
+    for photo in photos:
+        s = 480 / max(photo.shape[:2])
+        h, w = (max(16, round(d * s / 16) * 16) for d in photo.shape[:2])
+        yield cv2.resize(np.ascontiguousarray(photo[..., :3]), (w, h), interpolation=cv2.INTER_AREA)
 
 
 def cases():
@@ -67,6 +108,16 @@ def cases():
             items.append((*u8, flow, valid))
         largest = motion * hw[1]
         yield f"procedural {hw[1]}x{hw[0]}, motions <= {largest:.0f} px (tail {2 * largest:.0f})", items
+    try:
+        photos = list(real_textures())
+    except ImportError:
+        return
+    for corner in (2.0, 5.0, 10.0):
+        rng = np.random.default_rng(int(corner * 10))
+        items = [homography_pair(photo, corner, rng) for photo in photos for _ in range(2)]
+        largest = max(float(torch.hypot(*f)[v].max()) for _, _, f, v in items)
+        name = f"5 real photos 480 px wide, homography (corners <= {corner:.0f} px, motions <= {largest:.0f})"
+        yield name, items
 
 
 def main(path: str) -> None:

@@ -42,6 +42,22 @@ def test_warping_frame2_back_by_the_true_flow_gives_frame1():
         assert p.occluded[outside].all()
 
 
+def test_the_benchmark_homography_pairs_have_the_flow_they_say():
+    from benchmarks.flow_rescale import homography_pair
+
+    image = (cv2.resize(np.random.default_rng(0).random((24, 32, 3)), (160, 120)) * 255).astype(np.uint8)
+    a, b, flow, valid = homography_pair(image, 6.0, np.random.default_rng(1))
+    flow, valid = flow.numpy(), valid.numpy()
+    h, w = a.shape[:2]
+    ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
+    back = cv2.remap(b, xs + flow[0], ys + flow[1], cv2.INTER_LINEAR).astype(np.float32)
+    err = np.abs(back - a).mean(2)[valid]  # sensor noise (1.5 grey levels) and two resamplings
+    still = np.abs(b.astype(np.float32) - a).mean(2)[valid]
+    assert np.median(err) < 3 and err.mean() < 0.25 * still.mean()
+    corners = np.hypot(*flow[:, [0, 0, h - 1, h - 1], [0, w - 1, 0, w - 1]])
+    assert 0 < corners.max() <= 6.0 + 1e-4 and 0.9 < valid.mean() < 1
+
+
 def test_pairs_are_deterministic_and_move():
     a, b = flow_pair(3, "train", 5), flow_pair(3, "train", 5)
     assert np.array_equal(a.frame2, b.frame2) and np.array_equal(a.flow, b.flow)
