@@ -249,7 +249,7 @@ class VisionTask(L.LightningModule):
         return []
 
     def save_tables(self, output_dir: Path) -> list[Path]:
-        """Write the last test epoch's per-item results (CSV, e.g. one row per video) beside metrics.json;
+        """Write the last test epoch's per-item results (CSV, e.g. one row per video) into the run dir;
         returns their paths. Called on the global-zero process after testing (train.py, eval.py)."""
         return []
 
