@@ -4,6 +4,7 @@ with CDnet 2014's metrics, and the classical methods scored by the very same cod
 import copy
 import csv
 import functools
+import math
 import time
 from pathlib import Path
 from typing import Any
@@ -243,7 +244,6 @@ class BackgroundSubtractionTask(VisionTask):
         self._method: tuple[int, Any] | None = None
         self.metric: CDnetMetrics | None = None
         self._timing = [0, 0.0]  # frames, seconds in the network or method
-        self._video_names: list[str] = []
         self._per_video: list[dict[str, Any]] = []  # the last test epoch's rows (videos.csv)
 
     def build_network(self, model: dict, in_channels: int, mean: list[float], std: list[float]) -> nn.Module:
@@ -329,7 +329,6 @@ class BackgroundSubtractionTask(VisionTask):
     def _start(self, stage: str) -> None:
         ds = self.trainer.datamodule.dataset(stage)
         self.metric = CDnetMetrics(ds.video_categories).to(self.device)
-        self._video_names = list(getattr(ds, "video_names", range(len(ds.video_categories))))
         self._method, self._timing = None, [0, 0.0]
 
     def on_validation_epoch_start(self) -> None:
@@ -349,8 +348,9 @@ class BackgroundSubtractionTask(VisionTask):
         if stage == "test":
             with self.metric.sync_context():  # every process's counts, as compute() saw them
                 rows = self.metric.per_video()
+            names = getattr(self.trainer.datamodule.dataset(stage), "video_names", None)
             for row in rows:
-                row["video"] = str(self._video_names[row["video"]])
+                row["video"] = str(row["video"] if names is None else names[row["video"]])
             self._per_video = rows
         self.metric = None
 
@@ -364,8 +364,9 @@ class BackgroundSubtractionTask(VisionTask):
         with path.open("w", newline="") as f:
             writer = csv.DictWriter(f, fieldnames=list(self._per_video[0]))
             writer.writeheader()
+            undefined = lambda v: isinstance(v, float) and math.isnan(v)  # noqa: E731
             for row in self._per_video:
-                writer.writerow({k: "" if isinstance(v, float) and v != v else v for k, v in row.items()})
+                writer.writerow({k: "" if undefined(v) else v for k, v in row.items()})
         return [path]
 
     # ------------------------------------------------------------------------------------------- export
