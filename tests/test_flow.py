@@ -19,7 +19,7 @@ from cvnets.metrics.flow import FlowMetrics
 from cvnets.models.flow import FlowNetS, FlowNetwork, PWCLite, Refinement, _correlation, correlation, warp
 from cvnets.runtime import load_model
 from cvnets.runtime.flow import estimate, flow_to_color, read_flo, rescaled_flow, write_flo
-from cvnets.tasks.flow import multiscale_loss
+from cvnets.tasks.flow import MAX_EXPORT_EPE, multiscale_loss
 
 CLEAN = FlowConfig(size=(64, 96), brightness=0, contrast=0, blur=0, noise=0)
 
@@ -249,6 +249,45 @@ def test_refinement_recovers_a_subpixel_motion_under_a_brightness_change():
         FlowNetwork(torch.nn.Identity(), PWCLite(channels=[8, 16, 32]), Refinement(scales=(16, 1)))
 
 
+def test_a_smooth_start_undoes_speckle_that_the_steps_cannot_reach_from_the_network_flow():
+    frame2 = _texture(96, 128)
+    true = torch.zeros(1, 2, 96, 128)
+    true[:, 0], true[:, 1] = 2.6, -1.3
+    frame1 = warp(frame2, true)
+    g = torch.Generator().manual_seed(0)
+    speckle = (torch.rand(1, 2, 12, 16, generator=g) * 2 - 1) * 12  # a third of 8x8 blocks up to 12 px off
+    speckle = speckle * (torch.rand(1, 1, 12, 16, generator=g) < 0.3)
+    start = true + torch.nn.functional.interpolate(speckle, scale_factor=8, mode="nearest")
+    inner = (slice(None), slice(None), slice(16, -16), slice(16, -16))
+
+    def wrong(smooth_starts):  # share of pixels still more than 1 px off
+        refined = Refinement(smooth_starts=smooth_starts)(frame1, frame2, start)
+        return float(((refined - true)[inner].norm(dim=1) > 1).float().mean())
+
+    assert wrong(()) > 0.25 and wrong((16,)) < 0.01
+    with pytest.raises(ValueError, match="block sizes"):
+        Refinement(smooth_starts=(1,))
+
+
+def test_the_fill_gives_untextured_pixels_the_flow_of_their_textured_surroundings():
+    frame = _texture(96, 128)
+    frame[..., 24:72, 32:96] = 0.4  # a flat wall: neither the frames nor a network know its motion
+    flat = torch.zeros(1, 1, 96, 128, dtype=torch.bool)
+    flat[..., 30:66, 38:90] = True  # the wall away from its textured border
+    true = torch.tensor([1.5, -0.5]).view(1, 2, 1, 1)
+    guess = true + torch.where(flat, 3.0, 0.0)  # a network inventing 3 px of motion on the wall
+    refinement = Refinement(fill=1e-4)
+    weight = refinement.texture(frame)
+    assert weight[flat].max() < 1e-3 and weight[~flat].median() > 0.9
+    error = (refinement._fill(guess, weight) - true).norm(dim=1, keepdim=True)
+    assert error[flat].mean() < 0.1 and error[~flat].max() < 0.2
+    # Textured everywhere: the fill leaves the flow as it is; fill=0 is off.
+    assert (refinement._fill(guess, torch.ones_like(weight)) - guess).abs().max() < 1e-6
+    assert Refinement().fill == 0
+    with pytest.raises(ValueError, match="fill must be >= 0"):
+        Refinement(fill=-1.0)
+
+
 @pytest.mark.parametrize("model", [PWCLite(), FlowNetS(width=0.125)])
 def test_models_predict_finest_first_and_the_loss_is_zero_when_exact(model):
     a, b = torch.rand(2, 3, 64, 64), torch.rand(2, 3, 64, 64)
@@ -322,7 +361,9 @@ def test_eval_ckpt_onnx_and_classical_methods_on_the_same_pairs(trained):
     ckpt = _eval(root, "ckpt", f"ckpt_path={run_dir}/checkpoints/best.ckpt")
     onnx_m = _eval(root, "onnx", f"ckpt_path={run_dir}/model.onnx")
     for key in ("epe", "px1", "fl_all", "epe_occ"):
-        assert onnx_m[key] == pytest.approx(ckpt[key], abs=1e-4)  # both float32, the same metric code
+        # Both float32 and the same metric code; the refinement's per-pixel choice between its starts can
+        # fall the other way where two are nearly as good, so the flows agree within the export's bound.
+        assert onnx_m[key] == pytest.approx(ckpt[key], abs=MAX_EXPORT_EPE)
         assert ckpt[key] == pytest.approx(metrics(run_dir)[key], abs=1e-4)  # the run tests in fp32 too
     dis = _eval(root, "dis", "method=dis_fast")
     assert dis["epe"] != ckpt["epe"] and dis["pairs_per_second"] > 0

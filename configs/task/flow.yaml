@@ -36,6 +36,8 @@ module:
     radius: 2          # 5x5 window of the normal equations
     highpass: 3        # frames minus their 7x7 mean: brightness changes are not motion
     robust: 0.03       # Lorentzian scale of the residual (occlusions weigh little)
+    smooth_starts: [8, 16]  # also refine the flow's 8x8 and 16x16 block means; keep the closest match per pixel
+    fill: 1.0e-4       # untextured pixels take their surroundings' flow (push-pull, texture weights; 0: off)
   channels_last: true
   optimizer:
     _target_: torch.optim.AdamW

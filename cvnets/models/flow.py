@@ -280,6 +280,11 @@ def _gradients(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return (p[..., 1:-1, 2:] - p[..., 1:-1, :-2]) * 0.5, (p[..., 2:, 1:-1] - p[..., :-2, 1:-1]) * 0.5
 
 
+def _resize(x: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    """x resized bilinearly to the height and width of `like`."""
+    return F.interpolate(x, size=like.shape[-2:], mode="bilinear", align_corners=False)
+
+
 class Refinement(nn.Module):
     """Coarse-to-fine Lucas-Kanade steps on the frames themselves after the network; no parameters.
 
@@ -292,7 +297,21 @@ class Refinement(nn.Module):
     colours and a (2 `radius` + 1)^2 window (gradients the mean of both frames'), damped by `damping`
     where texture is weak, each step clipped to 1 px of its scale; residuals far above `robust` (an
     occluded pixel, a specularity) weigh little (Lorentzian weights, Black & Anandan 1996). The flow moves
-    by the upsampled change of each scale. Plain tensor ops: it runs the same in the ONNX graph.
+    by the upsampled change of each scale.
+
+    `smooth_starts` (block sizes k): the steps also start from the network's flow averaged over k x k
+    blocks, and each pixel keeps the result that warps frame 2 closest to frame 1 (the mean absolute
+    residual of the high-passed frames over the (2 `radius` + 1)^2 window). A network's error is partly
+    speckle, motions wrong by more than the steps can undo from where they start; its local mean is often
+    near enough for them to converge to the right match, while a boundary keeps the network's own start.
+
+    `fill` > 0: then, where frame 1 has no texture (a night sky, a painted wall), neither the network nor
+    the frames know the motion, and a network trained on textured layers invents some there. The flow is
+    filled in from its textured surroundings by push-pull interpolation (Gortler et al. 1996) over
+    `fill_levels` halvings, each pixel weighted by its texture lambda / (lambda + `fill`), lambda the
+    smaller eigenvalue of the 5x5 structure tensor of the high-passed frame 1 (the steps' own normal
+    equations): textured pixels keep their flow, flat ones take their neighbourhood's.
+    Plain tensor ops: it runs the same in the ONNX graph.
     """
 
     def __init__(
@@ -303,19 +322,47 @@ class Refinement(nn.Module):
         highpass: int = 3,
         robust: float = 0.03,
         damping: float = 1e-4,
+        smooth_starts: tuple[int, ...] = (),
+        fill: float = 0.0,
+        fill_levels: int = 6,
     ) -> None:
         super().__init__()
         if not scales or any(not isinstance(s, int) or s < 1 or s & (s - 1) for s in scales):
             raise ValueError(f"scales must be powers of two, got {scales!r}")
         if iters < 1 or radius < 1 or highpass < 1 or robust <= 0 or damping <= 0:
             raise ValueError("iters, radius and highpass must be >= 1, robust and damping > 0")
+        if any(not isinstance(k, int) or k < 2 for k in smooth_starts):
+            raise ValueError(f"smooth_starts must be block sizes >= 2, got {smooth_starts!r}")
+        if fill < 0 or fill_levels < 1:
+            raise ValueError(f"fill must be >= 0 (0: off), fill_levels >= 1; got {fill!r}, {fill_levels!r}")
         self.scales, self.iters, self.radius = tuple(scales), iters, radius
         self.highpass, self.robust, self.damping = highpass, robust, damping
+        self.smooth_starts, self.fill, self.fill_levels = tuple(smooth_starts), fill, fill_levels
 
     def forward(self, image1: torch.Tensor, image2: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
         """image1, image2 (N, C, H, W) in [0, 1], flow (N, 2, H, W) in pixels; H, W multiples of the
         largest scale."""
         image1, image2, flow = image1.float(), image2.float(), flow.float()
+        starts = [flow] + [_resize(F.avg_pool2d(flow, k, ceil_mode=True), flow) for k in self.smooth_starts]
+        flow = self._select(image1, image2, [self._refine(image1, image2, start) for start in starts])
+        return self._fill(flow, self.texture(image1)) if self.fill > 0 else flow
+
+    def _select(self, image1: torch.Tensor, image2: torch.Tensor, flows: list[torch.Tensor]) -> torch.Tensor:
+        """Per pixel, the flow whose warp of frame 2 lies closest to frame 1 (high-passed, windowed)."""
+        if len(flows) == 1:
+            return flows[0]
+        a, b = image1 - _box(image1, self.highpass), image2 - _box(image2, self.highpass)
+
+        def residual(flow: torch.Tensor) -> torch.Tensor:
+            return _box((warp(b, flow) - a).abs().sum(1, keepdim=True), self.radius)
+
+        best, lowest = flows[0], residual(flows[0])
+        for flow in flows[1:]:
+            r = residual(flow)
+            best, lowest = torch.where(r < lowest, flow, best), torch.minimum(r, lowest)
+        return best
+
+    def _refine(self, image1: torch.Tensor, image2: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
         for s in self.scales:
             a, b, f = image1, image2, flow
             if s > 1:
@@ -328,6 +375,31 @@ class Refinement(nn.Module):
                 )
             flow = flow + change
         return flow
+
+    def texture(self, image: torch.Tensor) -> torch.Tensor:
+        """lambda / (lambda + fill) (N, 1, H, W): lambda the smaller eigenvalue of the structure tensor of the
+        high-passed image over the (2 `radius` + 1)^2 window, gradients summed over the colours."""
+        gx, gy = _gradients(image - _box(image, self.highpass))
+        a11, a12, a22 = (_box(x.sum(1, keepdim=True), self.radius) for x in (gx * gx, gx * gy, gy * gy))
+        lam = 0.5 * (a11 + a22) - torch.sqrt(0.25 * (a11 - a22) ** 2 + a12 * a12)
+        lam = lam.clamp_min(0.0)  # rounding can leave it a hair below zero
+        return lam / (lam + self.fill)
+
+    def _fill(self, flow: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
+        """Push: the weighted means of the flow over 2x2 blocks, level by level, with the blocks' mean
+        weights. Pull: from the coarsest up, each level is its own mean where its weight is high and the
+        coarser (filled) level where it is low."""
+        flows, weights = [flow], [weight]
+        for _ in range(self.fill_levels):
+            w = F.avg_pool2d(weights[-1], 2, ceil_mode=True)
+            f = F.avg_pool2d(weights[-1] * flows[-1], 2, ceil_mode=True) / w.clamp_min(1e-12)
+            flows.append(f)
+            weights.append(w)
+        out = flows.pop()
+        weights.pop()
+        for f, w in zip(flows[::-1], weights[::-1], strict=True):
+            out = w * f + (1 - w) * _resize(out, f)
+        return out
 
     def _steps(self, a: torch.Tensor, b: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
         ax, ay = _gradients(a)
