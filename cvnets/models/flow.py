@@ -343,15 +343,24 @@ class Refinement(nn.Module):
         """image1, image2 (N, C, H, W) in [0, 1], flow (N, 2, H, W) in pixels; H, W multiples of the
         largest scale."""
         image1, image2, flow = image1.float(), image2.float(), flow.float()
+        frames = {s: self._highpassed(image1, image2, s) for s in self.scales}  # shared by every start
         starts = [flow] + [_resize(F.avg_pool2d(flow, k, ceil_mode=True), flow) for k in self.smooth_starts]
-        flow = self._select(image1, image2, [self._refine(image1, image2, start) for start in starts])
+        refined = [self._refine(frames, start) for start in starts]
+        if len(refined) > 1:
+            flow = self._select(*(frames.get(1) or self._highpassed(image1, image2, 1)), refined)
+        else:
+            flow = refined[0]
         return self._fill(flow, self.texture(image1)) if self.fill > 0 else flow
 
-    def _select(self, image1: torch.Tensor, image2: torch.Tensor, flows: list[torch.Tensor]) -> torch.Tensor:
-        """Per pixel, the flow whose warp of frame 2 lies closest to frame 1 (high-passed, windowed)."""
-        if len(flows) == 1:
-            return flows[0]
-        a, b = image1 - _box(image1, self.highpass), image2 - _box(image2, self.highpass)
+    def _highpassed(self, image1: torch.Tensor, image2: torch.Tensor, s: int) -> tuple[torch.Tensor, ...]:
+        """Both frames averaged over s x s blocks, minus their mean over the high-pass window."""
+        if s > 1:
+            image1, image2 = F.avg_pool2d(image1, s), F.avg_pool2d(image2, s)
+        return image1 - _box(image1, self.highpass), image2 - _box(image2, self.highpass)
+
+    def _select(self, a: torch.Tensor, b: torch.Tensor, flows: list[torch.Tensor]) -> torch.Tensor:
+        """Per pixel, the flow whose warp of frame 2 lies closest to frame 1 (a, b: the high-passed
+        frames; the mean absolute residual over the window)."""
 
         def residual(flow: torch.Tensor) -> torch.Tensor:
             return _box((warp(b, flow) - a).abs().sum(1, keepdim=True), self.radius)
@@ -362,12 +371,10 @@ class Refinement(nn.Module):
             best, lowest = torch.where(r < lowest, flow, best), torch.minimum(r, lowest)
         return best
 
-    def _refine(self, image1: torch.Tensor, image2: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
+    def _refine(self, frames: dict[int, tuple[torch.Tensor, ...]], flow: torch.Tensor) -> torch.Tensor:
         for s in self.scales:
-            a, b, f = image1, image2, flow
-            if s > 1:
-                a, b, f = F.avg_pool2d(a, s), F.avg_pool2d(b, s), F.avg_pool2d(f, s) / s
-            a, b = a - _box(a, self.highpass), b - _box(b, self.highpass)
+            a, b = frames[s]
+            f = F.avg_pool2d(flow, s) / s if s > 1 else flow
             change = self._steps(a, b, f) - f
             if s > 1:
                 change = (
