@@ -19,7 +19,7 @@ from cvnets.metrics.flow import FlowMetrics
 from cvnets.models.flow import FlowNetS, FlowNetwork, PWCLite, Refinement, _correlation, correlation, warp
 from cvnets.runtime import load_model
 from cvnets.runtime.flow import estimate, flow_to_color, read_flo, rescaled_flow, write_flo
-from cvnets.tasks.flow import MAX_EXPORT_EPE, multiscale_loss
+from cvnets.tasks.flow import multiscale_loss
 
 CLEAN = FlowConfig(size=(64, 96), brightness=0, contrast=0, blur=0, noise=0)
 
@@ -269,6 +269,40 @@ def test_a_smooth_start_undoes_speckle_that_the_steps_cannot_reach_from_the_netw
         Refinement(smooth_starts=(1,))
 
 
+def test_the_global_start_undoes_a_wrong_region_larger_than_the_smooth_blocks():
+    frame2 = _texture(96, 128)
+    true = torch.zeros(1, 2, 96, 128)
+    true[:, 0], true[:, 1] = 5.2, -3.1  # the camera moves
+    frame1 = warp(frame2, true)
+    start = true.clone()
+    start[..., 16:72, 24:88] += torch.tensor([11.0, 6.0]).view(1, 2, 1, 1)  # a network wrong on a big area
+    inner = (slice(None), slice(None), slice(16, -16), slice(16, -16))
+
+    def wrong(global_start):  # share of pixels still more than 1 px off
+        refined = Refinement(smooth_starts=(8, 16), global_start=global_start)(frame1, frame2, start)
+        return float(((refined - true)[inner].norm(dim=1) > 1).float().mean())
+
+    assert wrong(0.0) > 0.3 and wrong(2.0) < 0.05
+    with pytest.raises(ValueError, match="blend > 0"):
+        Refinement(blend=0.0)
+
+
+def test_the_choice_between_starts_is_continuous_where_they_match_equally():
+    x = torch.arange(80.0)
+    stripes = torch.sin(2 * torch.pi * x / 8).expand(1, 3, 64, 80)  # period 8 px
+    refinement = Refinement(smooth_starts=(8,))
+    a, b = refinement._highpassed(0.5 + 0.4 * stripes, 0.5 + 0.3 * stripes, 1)  # the contrast drops
+    flows = [torch.zeros(1, 2, 64, 80), torch.zeros(1, 2, 64, 80)]
+    flows[1][:, 0] = 8.0  # the stripes match just as well one period on
+    inner = (slice(None), slice(None), slice(8, -8), slice(8, -24))
+    # A hair's difference in the residuals (PyTorch against ONNX Runtime rounding) must not swap 0 for 8 px.
+    below, above = (refinement._select(a, b, flows, [1.0, 1.0 + d]) for d in (-1e-5, 1e-5))
+    assert (below - above)[inner].abs().max() < 0.01
+    # Half a period on matches badly: the other wins outright.
+    half = flows[1] / 2
+    assert refinement._select(a, b, [flows[0], half], [1.0, 1.0])[inner].abs().max() < 1e-3
+
+
 def test_the_fill_gives_untextured_pixels_the_flow_of_their_textured_surroundings():
     frame = _texture(96, 128)
     frame[..., 24:72, 32:96] = 0.4  # a flat wall: neither the frames nor a network know its motion
@@ -361,9 +395,7 @@ def test_eval_ckpt_onnx_and_classical_methods_on_the_same_pairs(trained):
     ckpt = _eval(root, "ckpt", f"ckpt_path={run_dir}/checkpoints/best.ckpt")
     onnx_m = _eval(root, "onnx", f"ckpt_path={run_dir}/model.onnx")
     for key in ("epe", "px1", "fl_all", "epe_occ"):
-        # Both float32 and the same metric code; the refinement's per-pixel choice between its starts can
-        # fall the other way where two are nearly as good, so the flows agree within the export's bound.
-        assert onnx_m[key] == pytest.approx(ckpt[key], abs=MAX_EXPORT_EPE)
+        assert onnx_m[key] == pytest.approx(ckpt[key], abs=1e-4)  # both float32, the same metric code
         assert ckpt[key] == pytest.approx(metrics(run_dir)[key], abs=1e-4)  # the run tests in fp32 too
     dis = _eval(root, "dis", "method=dis_fast")
     assert dis["epe"] != ckpt["epe"] and dis["pairs_per_second"] > 0

@@ -36,7 +36,9 @@ module:
     radius: 2          # 5x5 window of the normal equations
     highpass: 3        # frames minus their 7x7 mean: brightness changes are not motion
     robust: 0.03       # Lorentzian scale of the residual (occlusions weigh little)
-    smooth_starts: [8, 16]  # also refine the flow's 8x8 and 16x16 block means; keep the closest match per pixel
+    smooth_starts: [8, 16]  # also refine the flow's 8x8 and 16x16 block means
+    global_start: 2.0  # and its mean over the frame, that start's residual counted double (0: off)
+    blend: 0.05        # per pixel the starts weighted exp(-(r - r_min) / (blend r_min)), r their residuals
     fill: 1.0e-4       # untextured pixels take their surroundings' flow (push-pull, texture weights; 0: off)
   channels_last: true
   optimizer:

@@ -300,10 +300,16 @@ class Refinement(nn.Module):
     by the upsampled change of each scale.
 
     `smooth_starts` (block sizes k): the steps also start from the network's flow averaged over k x k
-    blocks, and each pixel keeps the result that warps frame 2 closest to frame 1 (the mean absolute
-    residual of the high-passed frames over the (2 `radius` + 1)^2 window). A network's error is partly
-    speckle, motions wrong by more than the steps can undo from where they start; its local mean is often
-    near enough for them to converge to the right match, while a boundary keeps the network's own start.
+    blocks; `global_start` > 0: also from its mean over the whole frame (the dominant motion, often the
+    camera's), that start's residual counted `global_start` times, since a single motion fits the whole
+    frame only where it is right. A network's error is partly speckle, motions wrong by more than the
+    steps can undo from where they start; a local or global mean is often near enough for them to converge
+    to the right match, while a boundary keeps the network's own start. Each pixel then takes the results
+    that warp frame 2 closest to frame 1 (r: the mean absolute residual of the high-passed frames over the
+    (2 `radius` + 1)^2 window), weighted exp(-(r - r_min) / (`blend` r_min + 1e-4)): the lowest residual
+    wins, but continuously, so results that match about equally well are averaged instead of chosen
+    between by a rounding difference (PyTorch and ONNX Runtime then agree; the 1e-4, a fortieth of a grey
+    level, keeps exact matches from dividing by zero).
 
     `fill` > 0: then, where frame 1 has no texture (a night sky, a painted wall), neither the network nor
     the frames know the motion, and a network trained on textured layers invents some there. The flow is
@@ -323,6 +329,8 @@ class Refinement(nn.Module):
         robust: float = 0.03,
         damping: float = 1e-4,
         smooth_starts: tuple[int, ...] = (),
+        global_start: float = 0.0,
+        blend: float = 0.05,
         fill: float = 0.0,
         fill_levels: int = 6,
     ) -> None:
@@ -333,11 +341,16 @@ class Refinement(nn.Module):
             raise ValueError("iters, radius and highpass must be >= 1, robust and damping > 0")
         if any(not isinstance(k, int) or k < 2 for k in smooth_starts):
             raise ValueError(f"smooth_starts must be block sizes >= 2, got {smooth_starts!r}")
+        if global_start < 0 or blend <= 0:
+            raise ValueError(
+                f"global_start must be >= 0 (0: off), blend > 0, got {global_start!r}, {blend!r}"
+            )
         if fill < 0 or fill_levels < 1:
             raise ValueError(f"fill must be >= 0 (0: off), fill_levels >= 1; got {fill!r}, {fill_levels!r}")
         self.scales, self.iters, self.radius = tuple(scales), iters, radius
         self.highpass, self.robust, self.damping = highpass, robust, damping
-        self.smooth_starts, self.fill, self.fill_levels = tuple(smooth_starts), fill, fill_levels
+        self.smooth_starts, self.global_start, self.blend = tuple(smooth_starts), global_start, blend
+        self.fill, self.fill_levels = fill, fill_levels
 
     def forward(self, image1: torch.Tensor, image2: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
         """image1, image2 (N, C, H, W) in [0, 1], flow (N, 2, H, W) in pixels; H, W multiples of the
@@ -345,9 +358,13 @@ class Refinement(nn.Module):
         image1, image2, flow = image1.float(), image2.float(), flow.float()
         frames = {s: self._highpassed(image1, image2, s) for s in self.scales}  # shared by every start
         starts = [flow] + [_resize(F.avg_pool2d(flow, k, ceil_mode=True), flow) for k in self.smooth_starts]
+        penalties = [1.0] * len(starts)
+        if self.global_start > 0:
+            starts.append(flow.mean((2, 3), keepdim=True).expand_as(flow))
+            penalties.append(self.global_start)
         refined = [self._refine(frames, start) for start in starts]
         if len(refined) > 1:
-            flow = self._select(*(frames.get(1) or self._highpassed(image1, image2, 1)), refined)
+            flow = self._select(*(frames.get(1) or self._highpassed(image1, image2, 1)), refined, penalties)
         else:
             flow = refined[0]
         return self._fill(flow, self.texture(image1)) if self.fill > 0 else flow
@@ -358,18 +375,21 @@ class Refinement(nn.Module):
             image1, image2 = F.avg_pool2d(image1, s), F.avg_pool2d(image2, s)
         return image1 - _box(image1, self.highpass), image2 - _box(image2, self.highpass)
 
-    def _select(self, a: torch.Tensor, b: torch.Tensor, flows: list[torch.Tensor]) -> torch.Tensor:
-        """Per pixel, the flow whose warp of frame 2 lies closest to frame 1 (a, b: the high-passed
-        frames; the mean absolute residual over the window)."""
-
-        def residual(flow: torch.Tensor) -> torch.Tensor:
-            return _box((warp(b, flow) - a).abs().sum(1, keepdim=True), self.radius)
-
-        best, lowest = flows[0], residual(flows[0])
-        for flow in flows[1:]:
-            r = residual(flow)
-            best, lowest = torch.where(r < lowest, flow, best), torch.minimum(r, lowest)
-        return best
+    def _select(
+        self, a: torch.Tensor, b: torch.Tensor, flows: list[torch.Tensor], penalties: list[float]
+    ) -> torch.Tensor:
+        """Per pixel, the flows weighted by how closely their warps of frame 2 match frame 1 (a, b: the
+        high-passed frames; the mean absolute residual over the window, times the start's penalty)."""
+        residuals = [
+            _box((warp(b, flow) - a).abs().sum(1, keepdim=True), self.radius) * p
+            for flow, p in zip(flows, penalties, strict=True)
+        ]
+        lowest = residuals[0]
+        for r in residuals[1:]:
+            lowest = torch.minimum(lowest, r)
+        scale = self.blend * lowest + 1e-4
+        weights = [torch.exp((lowest - r) / scale) for r in residuals]
+        return sum(w * f for w, f in zip(weights, flows, strict=True)) / sum(weights)
 
     def _refine(self, frames: dict[int, tuple[torch.Tensor, ...]], flow: torch.Tensor) -> torch.Tensor:
         for s in self.scales:
