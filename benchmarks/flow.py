@@ -133,7 +133,17 @@ def main(quick: bool = False) -> None:
         train[i]
     generator = 100 / (time.perf_counter() - start)
     batch = 8
-    fw = framework_throughput(task, train, batch, STEPS, 0, tmp, precision=trained_precision())  # as trained
+    # FlowNetS's budget is the ratio of the two training speeds (as trained, bf16 where the config asks):
+    # measured alternately, best of two each, so that a slow minute of a shared machine does not fall on
+    # one model alone (on 12-24 one measurement read the default at 7 pairs/s where it had trained at 10).
+    fns_task = _flownet_task(tmp)
+    fw = fns_speed = 0.0
+    for _ in range(2):
+        fw = max(fw, framework_throughput(task, train, batch, STEPS, 0, tmp, precision=trained_precision()))
+        fns_speed = max(
+            fns_speed,
+            framework_throughput(fns_task, train, batch, STEPS, 0, tmp, precision=trained_precision()),
+        )
     plain = plain_loop(task, train, batch, STEPS)
     a, b = (torch.stack([train[i][0][k] for i in range(batch)]) for k in (0, 1))
     flow = torch.stack([train[i][1] for i in range(batch)])
@@ -148,8 +158,6 @@ def main(quick: bool = False) -> None:
     peak32, peak16, precision, peak = cpu_peaks()
 
     fns_cfg = ("model=flownet_s",)
-    fns_task = _flownet_task(tmp)
-    fns_speed = framework_throughput(fns_task, train, batch, STEPS, 0, tmp, precision=trained_precision())
     pairs = round(DATA["train"]["size"] * fns_speed / fw)
     fns = or_failure(
         lambda: timed_run("task=flow", "flownet_s", tmp, *fns_cfg, f"data.train.size={pairs}", *few)
