@@ -229,6 +229,32 @@ def _texture(h=64, w=80, seed=0):
     return torch.nn.functional.interpolate(x, size=(h, w), mode="bicubic", align_corners=False).clamp(0, 1)
 
 
+def test_the_refinement_steps_stay_at_the_exact_flow():
+    """Started from the true sub-pixel motion, the steps must keep it. With one box window they walked away
+    (each step multiplies some frequencies of the error by up to 1.24) and bilinear warping pulled them
+    towards whole pixels: 0.30 px off after 16 steps, where three passes and bicubic warping stay within
+    0.01."""
+    rng = np.random.default_rng(3)
+    fine = torch.from_numpy(rng.random((1, 3, 72, 88), np.float32))
+    fine = torch.nn.functional.interpolate(fine, scale_factor=4, mode="bicubic", align_corners=False)
+    fine = fine.clamp(0, 1)  # 4x the frames' resolution; area sampling with an offset moves them exactly
+    frame2 = torch.nn.functional.avg_pool2d(fine[..., 8:264, 8:328], 4)
+    frame1 = torch.nn.functional.avg_pool2d(fine[..., 6:262, 9:329], 4)  # p in frame 2 at p + (0.25, -0.5)
+    true = torch.zeros(1, 2, 64, 80)
+    true[:, 0], true[:, 1] = 0.25, -0.5
+    inner = (slice(None), slice(None), slice(8, -8), slice(8, -8))
+
+    def error(**kw):
+        refined = Refinement(scales=(1,), iters=16, **kw)(frame1, frame2, true.clone())
+        return float((refined - true)[inner].norm(dim=1).median())
+
+    assert error() < 0.02
+    assert error(passes=1, interpolation="bilinear") > 10 * error()
+    for bad in (dict(passes=0), dict(interpolation="nearest")):
+        with pytest.raises(ValueError, match="passes"):
+            Refinement(**bad)
+
+
 def test_refinement_recovers_a_subpixel_motion_under_a_brightness_change():
     frame2 = _texture()
     true = torch.zeros(1, 2, 64, 80)

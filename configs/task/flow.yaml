@@ -33,7 +33,9 @@ module:
   refine:
     scales: [4, 2, 1]  # frame averaged over s x s blocks, coarse to fine
     iters: 2           # Gauss-Newton steps per scale
-    radius: 2          # 5x5 window of the normal equations
+    radius: 2          # the normal equations' window: a 5x5 box ...
+    passes: 3          # ... applied three times (near a Gaussian; one box's steps drift, README)
+    interpolation: bicubic  # frame 2 warped bicubically (bilinear pulls the steps towards whole pixels)
     highpass: 3        # frames minus their 7x7 mean: brightness changes are not motion
     robust: 0.03       # Lorentzian scale of the residual (occlusions weigh little)
     smooth_starts: [8, 16]  # also refine the flow's 8x8 and 16x16 block means

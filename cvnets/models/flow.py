@@ -96,8 +96,9 @@ class _Correlation(torch.autograd.Function):
         return g1, gp[:, :, d : d + h, d : d + w], None
 
 
-def warp(x: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
-    """Sample x (N, C, H, W) at (p + flow(p)) bilinearly, flow in pixels of x; zero outside the image.
+def warp(x: torch.Tensor, flow: torch.Tensor, mode: str = "bilinear") -> torch.Tensor:
+    """Sample x (N, C, H, W) at (p + flow(p)) (`mode`: "bilinear" or "bicubic"), flow in pixels of x; zero
+    outside the image.
 
     In float32 whatever the autocast: in bf16 a pixel coordinate of 100 is only good to 0.5 px."""
     x, flow = x.float(), flow.float()
@@ -107,7 +108,7 @@ def warp(x: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
     gx = (xs + flow[:, 0]) * (2.0 / max(w - 1, 1)) - 1.0
     gy = (ys + flow[:, 1]) * (2.0 / max(h - 1, 1)) - 1.0
     grid = torch.stack([gx, gy], -1)
-    return F.grid_sample(x, grid, mode="bilinear", padding_mode="zeros", align_corners=True)
+    return F.grid_sample(x, grid, mode=mode, padding_mode="zeros", align_corners=True)
 
 
 def upsample_flow(flow: torch.Tensor, factor: int) -> torch.Tensor:
@@ -293,11 +294,19 @@ class Refinement(nn.Module):
     al. 2015) refined its flow variationally for the same reason. At each scale s in `scales` (the frames
     averaged over s x s blocks, then high-passed: minus their mean over a (2 `highpass` + 1)^2 window, so
     a change of brightness between the frames is not read as motion), `iters` Gauss-Newton steps: frame 2
-    warped by the current flow, the 2x2 normal equations of the brightness residual summed over the
-    colours and a (2 `radius` + 1)^2 window (gradients the mean of both frames'), damped by `damping`
-    where texture is weak, each step clipped to 1 px of its scale; residuals far above `robust` (an
-    occluded pixel, a specularity) weigh little (Lorentzian weights, Black & Anandan 1996). The flow moves
-    by the upsampled change of each scale.
+    warped by the current flow (`interpolation`), the 2x2 normal equations of the brightness residual
+    summed over the colours and a window (gradients the mean of both frames'), damped by `damping` where
+    texture is weak, each step clipped to 1 px of its scale; residuals far above `robust` (an occluded
+    pixel, a specularity) weigh little (Lorentzian weights, Black & Anandan 1996). The flow moves by the
+    upsampled change of each scale.
+
+    The window is the (2 `radius` + 1)^2 box applied `passes` times, near a Gaussian from 3. Each pixel's
+    step averages its neighbours' residuals, so the steps together are a Jacobi iteration whose error
+    is multiplied by 1 - (the window's frequency response): a single box responds negatively (to -0.24
+    for 5 taps) at some frequencies, which then grow by up to 1.24x a step, and started from the exact flow
+    of real photos the steps walked away from it (0.1 px after 2 steps, 3 px after 32); two or more passes
+    respond non-negatively. Bicubic warping (rather than bilinear, whose blur at half-pixel offsets pulls
+    the steps towards whole pixels) halves what is left of that drift.
 
     `smooth_starts` (block sizes k): the steps also start from the network's flow averaged over k x k
     blocks; `global_start` > 0: also from its mean over the whole frame (the dominant motion, often the
@@ -331,6 +340,8 @@ class Refinement(nn.Module):
         smooth_starts: tuple[int, ...] = (),
         global_start: float = 0.0,
         blend: float = 0.05,
+        passes: int = 3,
+        interpolation: str = "bicubic",
         fill: float = 0.0,
         fill_levels: int = 6,
     ) -> None:
@@ -345,12 +356,17 @@ class Refinement(nn.Module):
             raise ValueError(
                 f"global_start must be >= 0 (0: off), blend > 0, got {global_start!r}, {blend!r}"
             )
+        if passes < 1 or interpolation not in ("bilinear", "bicubic"):
+            raise ValueError(
+                f"passes must be >= 1, interpolation bilinear or bicubic; got {passes!r}, {interpolation!r}"
+            )
         if fill < 0 or fill_levels < 1:
             raise ValueError(f"fill must be >= 0 (0: off), fill_levels >= 1; got {fill!r}, {fill_levels!r}")
         self.scales, self.iters, self.radius = tuple(scales), iters, radius
         self.highpass, self.robust, self.damping = highpass, robust, damping
         self.smooth_starts, self.global_start, self.blend = tuple(smooth_starts), global_start, blend
         self.fill, self.fill_levels = fill, fill_levels
+        self.passes, self.interpolation = passes, interpolation
 
     def forward(self, image1: torch.Tensor, image2: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
         """image1, image2 (N, C, H, W) in [0, 1], flow (N, 2, H, W) in pixels; H, W multiples of the
@@ -381,7 +397,7 @@ class Refinement(nn.Module):
         """Per pixel, the flows weighted by how closely their warps of frame 2 match frame 1 (a, b: the
         high-passed frames; the mean absolute residual over the window, times the start's penalty)."""
         residuals = [
-            _box((warp(b, flow) - a).abs().sum(1, keepdim=True), self.radius) * p
+            _box((warp(b, flow, self.interpolation) - a).abs().sum(1, keepdim=True), self.radius) * p
             for flow, p in zip(flows, penalties, strict=True)
         ]
         lowest = residuals[0]
@@ -428,16 +444,22 @@ class Refinement(nn.Module):
             out = w * f + (1 - w) * _resize(out, f)
         return out
 
+    def _window(self, x: torch.Tensor) -> torch.Tensor:
+        """The normal equations' window: the box `passes` times (non-negative frequency response from 2)."""
+        for _ in range(self.passes):
+            x = _box(x, self.radius)
+        return x
+
     def _steps(self, a: torch.Tensor, b: torch.Tensor, flow: torch.Tensor) -> torch.Tensor:
         ax, ay = _gradients(a)
         for _ in range(self.iters):
-            warped = warp(b, flow)
+            warped = warp(b, flow, self.interpolation)
             wx, wy = _gradients(warped)
             gx, gy = (ax + wx) * 0.5, (ay + wy) * 0.5
             residual = warped - a
             weight = 1.0 / (1.0 + (residual / self.robust) ** 2)
             a11, a12, a22, b1, b2 = (
-                _box((weight * x).sum(1, keepdim=True), self.radius)
+                self._window((weight * x).sum(1, keepdim=True))
                 for x in (gx * gx, gx * gy, gy * gy, -gx * residual, -gy * residual)
             )
             a11, a22 = a11 + self.damping, a22 + self.damping
