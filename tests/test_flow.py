@@ -231,7 +231,7 @@ def _texture(h=64, w=80, seed=0):
 
 def test_the_refinement_steps_stay_at_the_exact_flow():
     """Started from the true sub-pixel motion, the steps must keep it. With one box window they walked away
-    (each step multiplies some frequencies of the error by up to 1.24) and bilinear warping pulled them
+    (each step multiplies some frequencies of the error by up to 1.25) and bilinear warping pulled them
     towards whole pixels: 0.30 px off after 16 steps, where three passes and bicubic warping stay within
     0.01."""
     rng = np.random.default_rng(3)

@@ -302,8 +302,8 @@ class Refinement(nn.Module):
 
     The window is the (2 `radius` + 1)^2 box applied `passes` times, near a Gaussian from 3. Each pixel's
     step averages its neighbours' residuals, so the steps together are a Jacobi iteration whose error
-    is multiplied by 1 - (the window's frequency response): a single box responds negatively (to -0.24
-    for 5 taps) at some frequencies, which then grow by up to 1.24x a step, and started from the exact flow
+    is multiplied by 1 - (the window's frequency response): a single box responds negatively (to -0.25
+    for 5 taps) at some frequencies, which then grow by up to 1.25x a step, and started from the exact flow
     of real photos the steps walked away from it (0.1 px after 2 steps, 3 px after 32); two or more passes
     respond non-negatively. Bicubic warping (rather than bilinear, whose blur at half-pixel offsets pulls
     the steps towards whole pixels) halves what is left of that drift.
