@@ -38,6 +38,7 @@ module:
     interpolation: bicubic  # frame 2 warped bicubically (bilinear pulls the steps towards whole pixels)
     highpass: 3        # frames minus their 7x7 mean: brightness changes are not motion
     robust: 0.03       # Lorentzian scale of the residual (occlusions weigh little)
+    damping: 1.0e-7    # added to the normal equations' diagonal (1e-4 ignored faint texture: README)
     smooth_starts: [8, 16]  # also refine the flow's 8x8 and 16x16 block means
     global_start: 2.0  # and its mean over the frame, that start's residual counted double (0: off)
     blend: 0.05        # per pixel the starts weighted exp(-(r - r_min) / (blend r_min)), r their residuals

@@ -295,10 +295,11 @@ class Refinement(nn.Module):
     averaged over s x s blocks, then high-passed: minus their mean over a (2 `highpass` + 1)^2 window, so
     a change of brightness between the frames is not read as motion), `iters` Gauss-Newton steps: frame 2
     warped by the current flow (`interpolation`), the 2x2 normal equations of the brightness residual
-    summed over the colours and a window (gradients the mean of both frames'), damped by `damping` where
-    texture is weak, each step clipped to 1 px of its scale; residuals far above `robust` (an occluded
-    pixel, a specularity) weigh little (Lorentzian weights, Black & Anandan 1996). The flow moves by the
-    upsampled change of each scale.
+    summed over the colours and a window (gradients the mean of both frames'), damped by `damping` (a
+    floor that keeps a flat window's equations solvable: with a window whose steps converge, the faint
+    texture of a sky or a wall is worth reading, and 1e-4 had thrown it away), each step clipped to 1 px
+    of its scale; residuals far above `robust` (an occluded pixel, a specularity) weigh little (Lorentzian
+    weights, Black & Anandan 1996). The flow moves by the upsampled change of each scale.
 
     The window is the (2 `radius` + 1)^2 box applied `passes` times, near a Gaussian from 3. Each pixel's
     step averages its neighbours' residuals, so the steps together are a Jacobi iteration whose error
@@ -336,7 +337,7 @@ class Refinement(nn.Module):
         radius: int = 2,
         highpass: int = 3,
         robust: float = 0.03,
-        damping: float = 1e-4,
+        damping: float = 1e-7,
         smooth_starts: tuple[int, ...] = (),
         global_start: float = 0.0,
         blend: float = 0.05,
