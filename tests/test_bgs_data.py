@@ -46,6 +46,15 @@ def test_every_category_in_turn_and_deterministic(clips):
     assert all(np.array_equal(a, b) for a, b in zip(again.frames, clips[4].frames, strict=True))
     other_split = render_clip(SMALL, 3, "train", 4)
     assert not np.array_equal(other_split.frames[0], clips[4].frames[0])  # different scenes per split
+    first = render_clip(SMALL, 3, "test", 4, frames=5)  # what a training sample renders: the same frames
+    assert len(first.frames) == 5 and first.temporal_roi == clips[4].temporal_roi
+    for part in ("frames", "groundtruth"):
+        assert all(
+            np.array_equal(a, b)
+            for a, b in zip(getattr(first, part), getattr(clips[4], part)[:5], strict=True)
+        )
+    with pytest.raises(ValueError, match=r"frames must be in 1\.\."):
+        render_clip(SMALL, 3, "test", 4, frames=SMALL.frames + 1)
 
 
 def test_category_settings_show(clips):

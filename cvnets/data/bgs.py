@@ -127,10 +127,10 @@ class ProceduralVideosDataset(ProceduralDataset):
     def __len__(self) -> int:
         return self.size if self.samples_per_clip else self.size * self.cfg.frames
 
-    def _clip(self, index: int):
-        if self._cached is None or self._cached[0] != index:
-            clip = render_clip(self.cfg, self.seed, self.split, index)
-            self._cached = (index, clip, _Stream(clip.frames.__getitem__, every=self.cfg.frames))
+    def _clip(self, index: int, frames: int | None = None):
+        if self._cached is None or self._cached[0] != (index, frames):
+            clip = render_clip(self.cfg, self.seed, self.split, index, frames)
+            self._cached = ((index, frames), clip, _Stream(clip.frames.__getitem__, every=self.cfg.frames))
         return self._cached[1], self._cached[2]
 
     def _labels(self, clip, t: int) -> np.ndarray:
@@ -144,13 +144,14 @@ class ProceduralVideosDataset(ProceduralDataset):
             clip, stream = self._clip(clip_index)
             frame, backgrounds = stream(t)
             return make_sample([frame], [backgrounds], [self._labels(clip, t)], clip_index)
-        clip, stream = self._clip(i)
         rng = np.random.Generator(
             np.random.PCG64(np.random.SeedSequence([0x5A, self.seed, SPLITS[self.split], i]))
         )
         picked = set(rng.choice(np.arange(self.cfg.warmup, self.cfg.frames), self.samples_per_clip, False))
+        last = int(max(picked)) + 1  # no later frame is needed
+        clip, stream = self._clip(i, last)
         frames, backgrounds, labels = [], [], []
-        for t in range(self.cfg.frames):
+        for t in range(last):
             frame, bgs = stream(t)
             if t in picked:
                 frames.append(frame)

@@ -50,6 +50,7 @@ __all__ = [
     "colorize",
     "compose",
     "object_mask",
+    "paint",
     "random_background",
     "random_lighting",
     "random_object",
@@ -96,6 +97,9 @@ class Lighting:
     gradient: tuple[float, float] = (0.0, 0.0)
 
 
+_NO_LIGHTING = Lighting()
+
+
 def random_lighting(rng: np.random.Generator, cfg: SceneConfig = SceneConfig()) -> Lighting:
     """A random lighting change of strength cfg.lighting (0 = identity)."""
     s = cfg.lighting
@@ -115,6 +119,8 @@ def _light(img: np.ndarray, light: Lighting, out: np.ndarray | None = None) -> n
 
     ((x - 0.5) * contrast + 0.5 + brightness) * gain * illumination = (x * scale + offset) * illumination.
     """
+    if light == _NO_LIGHTING:  # exact either way: x * 1 + 0 is x
+        return img if out is None else _copied(img, out)
     h, w = img.shape[1:]
     gain = np.asarray(light.gain, np.float32)
     img *= (light.contrast * gain)[:, None, None]
@@ -127,6 +133,11 @@ def _light(img: np.ndarray, light: Lighting, out: np.ndarray | None = None) -> n
         (gy / h) * np.arange(h, dtype=np.float32)
     )[:, None]
     return np.multiply(img, illum, out=img if out is None else out)
+
+
+def _copied(src: np.ndarray, out: np.ndarray) -> np.ndarray:
+    np.copyto(out, src)
+    return out
 
 
 def apply_lighting(img: np.ndarray, light: Lighting) -> np.ndarray:
@@ -155,18 +166,35 @@ def compose(
     is always drawn from `rng`. `Scene.background` gets the same lighting and no noise. Objects fully
     occluded or outside the frame are left out of `Scene.objects`.
     """
+    return _compose_chw(_channel_first(background, cfg), objects, cfg, rng, lighting)
+
+
+def paint(
+    background: np.ndarray,
+    objects: Sequence[ObjectSpec],
+    cfg: SceneConfig,
+    rng: np.random.Generator,
+    lighting: Lighting | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """`compose` without what only a still scene needs (the lit background, each object's visible mask and
+    box): the image and the class map, the same to the bit and drawing the same random numbers. For
+    callers that render many frames of one scene (videos)."""
+    image, class_map, *_ = _paint(_channel_first(background, cfg), objects, cfg, rng, lighting)
+    return image, class_map
+
+
+def _channel_first(background: np.ndarray, cfg: SceneConfig) -> np.ndarray:
+    """A float32 (3, H, W) copy of a (H, W, 3) background of the configured size (painted in place)."""
     h, w = cfg.size
     if background.shape != (h, w, 3):
         raise ValueError(f"background must have shape {(h, w, 3)} (cfg.size + RGB), got {background.shape}")
-    bg = np.array(np.moveaxis(background, 2, 0), np.float32, order="C")  # a copy: lit in place
-    return _compose_chw(bg, objects, cfg, rng, lighting)
+    return np.array(np.moveaxis(background, 2, 0), np.float32, order="C")
 
 
-def _compose_chw(bg, objects, cfg, rng, lighting) -> Scene:
-    """compose() on a channel-first background that it may overwrite; outputs are written channel-last
-    through transposed views (a transpose for free)."""
+def _paint(img, objects, cfg, rng, lighting):
+    """Paint `objects` into the channel-first `img` (overwritten), light it, add noise: the image (H, W, 3)
+    in [0, 1], the class map, the instance map and each object's region (`_draw`)."""
     h, w = cfg.size
-    img = bg.copy()
     ids = np.zeros((h, w), np.uint8 if len(objects) < 255 else np.uint16)
     class_map = np.zeros((h, w), np.uint8)
     regions = [_draw(img, ids, class_map, i + 1, spec) for i, spec in enumerate(objects)]
@@ -184,6 +212,14 @@ def _compose_chw(bg, objects, cfg, rng, lighting) -> Scene:
     else:
         _light(img, light, out=image.transpose(2, 0, 1))
     np.clip(image, 0.0, 1.0, out=image)
+    return image, class_map, ids, regions, light
+
+
+def _compose_chw(bg, objects, cfg, rng, lighting) -> Scene:
+    """compose() on a channel-first background that it may overwrite; outputs are written channel-last
+    through transposed views (a transpose for free)."""
+    h, w = cfg.size
+    image, class_map, ids, regions, light = _paint(bg.copy(), objects, cfg, rng, lighting)
     background = np.empty((h, w, 3), np.float32)
     _light(bg, light, out=background.transpose(2, 0, 1))  # bg is ours (a copy made by the caller)
     np.clip(background, 0.0, 1.0, out=background)

@@ -55,7 +55,7 @@ from cvnets.data.synthetic.scenes import (
     Lighting,
     ObjectSpec,
     SceneConfig,
-    compose,
+    paint,
     random_background,
     random_object,
 )
@@ -451,12 +451,12 @@ def render_frame(plan: _Plan, t: int, rng: np.random.Generator) -> tuple[np.ndar
     placed = [(s, bool(tr.moving[t])) for k, tr in enumerate(plan.tracks) for s in _shapes_at(plan, k, t)]
     still = [s for s, m in placed if not m]
     if still:  # parked objects are part of the background until they move: painted first, unlit
-        bg = compose(bg, still, dataclasses.replace(plan.scene, noise=0.0), rng, Lighting()).image
+        bg = paint(bg, still, dataclasses.replace(plan.scene, noise=0.0), rng, Lighting())[0]
     moving = [s for s, m in placed if m]
     drift = plan.light0 + plan.light_drift * t / max(1, len(plan.shake) - 1)
     light = Lighting(brightness=drift, gain=plan.gain)
-    scene = compose(bg, moving, plan.scene, rng, light)
-    img, motion = scene.image, scene.class_map > 0
+    img, class_map = paint(bg, moving, plan.scene, rng, light)
+    motion = class_map > 0
     if plan.sun is not None:
         lit, change, start, frames, velocity = plan.sun
         ramp = min(1.0, max(0.0, (t - start) / frames))
@@ -536,13 +536,15 @@ def render_frame(plan: _Plan, t: int, rng: np.random.Generator) -> tuple[np.ndar
     return frame, gt
 
 
-def render_clip(cfg: VideoConfig, seed: int, split: str, index: int) -> Clip:
-    """Clip `index` of a split, every frame rendered."""
+def render_clip(cfg: VideoConfig, seed: int, split: str, index: int, frames: int | None = None) -> Clip:
+    """Clip `index` of a split, every frame rendered, or only its first `frames` (each frame is the same
+    either way: a training sample needs none after the last it is judged on, the background model only
+    looks back)."""
     category = clip_category(cfg, index)
     plan = _plan(cfg, clip_rng(seed, split, index), category)
-    frames, gts = [], []
-    for t in range(cfg.frames):
-        frame, gt = render_frame(plan, t, clip_rng(seed, split, index, t))
-        frames.append(frame)
-        gts.append(gt)
-    return Clip(category, frames, gts, plan.roi, (cfg.warmup + 1, cfg.frames))
+    n = cfg.frames if frames is None else frames
+    if not 1 <= n <= cfg.frames:
+        raise ValueError(f"frames must be in 1..{cfg.frames}, got {frames}")
+    rendered = [render_frame(plan, t, clip_rng(seed, split, index, t)) for t in range(n)]
+    images, gts = ([r[k] for r in rendered] for k in (0, 1))
+    return Clip(category, images, gts, plan.roi, (cfg.warmup + 1, cfg.frames))
