@@ -348,9 +348,25 @@ def test_network_input_cues_tell_a_shadow_from_an_object():
     assert torch.allclose(signed, 4 * (frame - bg)[0])  # the colour of the change, not only its size
     assert (difference > 0.5).all()
     assert distortion[0].abs().max() < 1e-2 and (distortion[1] > 0.5).all()
-    cl = [t.contiguous(memory_format=torch.channels_last) for t in (frame, bg, bg)]  # as training feeds them
-    x_cl = stacked(*cl)
-    assert x_cl.is_contiguous(memory_format=torch.channels_last) and torch.equal(x_cl, x)
+    cl = [t.contiguous(memory_format=torch.channels_last) for t in (frame, bg, bg)]
+    assert torch.equal(stacked(*cl), x)  # the inputs' layout changes nothing
+
+    class FirstConv(nn.Module):  # records what the network's first conv is handed
+        def __init__(self) -> None:
+            super().__init__()
+            self.input_conv = nn.Conv2d(16, 1, 3)
+
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            self.seen = x
+            return x
+
+    probe = StackedInputs(Normalize([0.5] * 3, [0.25] * 3), FirstConv(), True, True, 0, signed=True)
+    probe.to(memory_format=torch.channels_last)  # as training lays out the network
+    with torch.autocast("cpu", torch.bfloat16):  # the layout and dtype the conv would convert to
+        probe(frame, bg, bg)
+    seen = probe.net.seen
+    assert seen.dtype == torch.bfloat16 and seen.is_contiguous(memory_format=torch.channels_last)
+    assert torch.equal(seen, x.to(torch.bfloat16))
 
 
 def test_envelope_channel_forgives_a_camera_shake_of_up_to_the_radius():

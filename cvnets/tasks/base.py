@@ -118,6 +118,8 @@ class VisionTask(L.LightningModule):
     def step(self, batch: Any, stage: str) -> torch.Tensor:
         raise NotImplementedError
 
+    channels_last_inputs = True  # False: the network lays out its own input (with channels_last on)
+
     def _memory_format(self) -> torch.memory_format:
         return torch.channels_last if self.hparams.channels_last else torch.contiguous_format
 
@@ -129,7 +131,12 @@ class VisionTask(L.LightningModule):
 
     def transfer_batch_to_device(self, batch: Any, device: torch.device, dataloader_idx: int) -> Any:
         batch = super().transfer_batch_to_device(batch, device, dataloader_idx)
-        if self.hparams.channels_last and isinstance(batch, list | tuple) and batch:
+        if (
+            self.hparams.channels_last
+            and self.channels_last_inputs
+            and isinstance(batch, list | tuple)
+            and batch
+        ):
             batch = [_channels_last(batch[0]), *batch[1:]]
         return batch
 

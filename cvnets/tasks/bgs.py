@@ -112,7 +112,11 @@ class StackedInputs(nn.Module):
         return (3 + int(signed)) * c + 2 * (int(differences) + int(distortion)) + int(envelope_radius > 0)
 
     def forward(self, frame: torch.Tensor, empty: torch.Tensor, recent: torch.Tensor) -> torch.Tensor:
-        images = (frame, empty, recent)
+        # The input stage runs NCHW (a channel max or sum is then a pass over three planes) and hands the
+        # first conv the layout and, under autocast, the dtype it would convert to anyway: the stacked
+        # channels are the largest tensor of the step, and cast before the concat they are written once
+        # at half the size (the conv's result is the same to the bit; docs/BENCHMARKS.md).
+        images = (frame, empty, recent) = tuple(x.contiguous() for x in (frame, empty, recent))
         if self.folded:  # `for_export`: the first conv holds 1/std, CUE_SCALE and the signed differences
             parts = [x - self.normalize.mean for x in images] + self.cues(*images)
         else:
@@ -120,9 +124,13 @@ class StackedInputs(nn.Module):
             if self.signed:
                 parts.append(CUE_SCALE * (frame - empty))
             parts += [CUE_SCALE * cue for cue in self.cues(*images)]
-        x = torch.cat(parts, 1)  # with one-channel parts this comes out NCHW: converted once, where
-        if is_channels_last(frame):  # the first conv would convert it in both passes (docs/BENCHMARKS.md)
-            x = x.contiguous(memory_format=torch.channels_last)
+        if frame.device.type == "cpu" and torch.is_autocast_enabled("cpu"):
+            dtype = torch.get_autocast_dtype("cpu")
+            parts = [part.to(dtype) for part in parts]
+        x = torch.cat(parts, 1)
+        conv = getattr(self.net, "input_conv", None)
+        if isinstance(conv, nn.Conv2d) and is_channels_last(conv.weight):  # converted once, here, where
+            x = x.contiguous(memory_format=torch.channels_last)  # the conv would in both passes
         return self.net(x)
 
     def cues(self, frame: torch.Tensor, empty: torch.Tensor, recent: torch.Tensor) -> list[torch.Tensor]:
@@ -209,6 +217,7 @@ class BackgroundSubtractionTask(VisionTask):
     """
 
     task_name = "bgs"
+    channels_last_inputs = False  # StackedInputs works NCHW and gives the first conv NHWC
 
     def __init__(
         self,
