@@ -91,8 +91,8 @@ class BackgroundModel:
         elif self.recent.shape != (h + 2 * self.margin, w + 2 * self.margin, 3):
             size = (self.recent.shape[0] - 2 * self.margin, self.recent.shape[1] - 2 * self.margin)
             raise ValueError(f"frame size changed from {size} to {frame.shape[:2]}")
-        elif self.margin:  # a canvas: the first frames of any video, or a shaken one (a fixed one drops it)
-            offset = _register(self.empty, f, self.margin, self.offset)
+        elif self.margin and (self.shaken or self._may_shake()):  # a canvas: the first frames of a video
+            offset = _register(self.empty, f, self.margin, self.offset)  # or a shaken one
             if not self.shaken:  # judged against the unregistered background: does the camera shake?
                 self.claims += offset != (0, 0)
                 self.shaken = self.claims >= SHAKEN_CLAIMS and self.claims >= SHAKEN_SHARE * self.frames_seen
@@ -126,6 +126,14 @@ class BackgroundModel:
             self.empty, self.recent, self.margin = self.empty[window].copy(), self.recent[window].copy(), 0
         return out
 
+    def _may_shake(self) -> bool:
+        """Whether the claims could still reach SHAKEN_CLAIMS and SHAKEN_SHARE within the first frames
+        if this one and every later one claimed (else trying them changes nothing)."""
+        t, claims = self.frames_seen, self.claims
+        return any(
+            claims + k + 1 >= max(SHAKEN_CLAIMS, SHAKEN_SHARE * (t + k)) for k in range(EMPTY_FRAMES - t)
+        )
+
 
 def _extend(image: np.ndarray, m: int, y0: int, x0: int) -> np.ndarray:
     """`image` placed at (y0, x0) on a canvas 2m larger per axis, its edges repeated over the rest."""
@@ -144,11 +152,12 @@ def _register(canvas: np.ndarray, frame: np.ndarray, m: int, previous: tuple[int
     s = max(1, round(min(h, w) / 64))
     rows = slice(m, h - m, s)  # the inner part of the frame, every s-th row: the robust cost's pixels
     inner = frame[rows, m : w - m]
+    inner_mean = cv2.mean(inner)
 
     def cost(d: tuple[int, int]) -> float:
         y, x = 2 * m + d[0], 2 * m + d[1]
         ref = canvas[y : y + h - 2 * m : s, x : x + w - 2 * m]
-        diff = cv2.absdiff(inner, cv2.add(ref, cv2.subtract(cv2.mean(inner), cv2.mean(ref))))  # per channel
+        diff = cv2.absdiff(inner, cv2.add(ref, cv2.subtract(inner_mean, cv2.mean(ref))))  # per channel
         return sum(cv2.sumElems(cv2.threshold(diff, _CLIP, 0, cv2.THRESH_TRUNC)[1])[:3])
 
     small = [_every(a, s) for a in (canvas, frame)]
