@@ -95,7 +95,6 @@ def throughput(task: BackgroundSubtractionTask, dataset, batch: int, framework: 
     for i, ((f, e, r), y, _) in enumerate(loader(dataset, batch, 0)):
         if i == STEPS:
             break
-        f, e, r = (x.contiguous(memory_format=torch.channels_last) for x in (f, e, r))
         with cpu_autocast(trained_precision()):
             logits = net(f, e, r)
         loss = net.loss(logits.float(), y)

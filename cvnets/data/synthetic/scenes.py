@@ -9,8 +9,8 @@ Shared by segmentation (class map), detection (boxes from the visible masks) and
         specs.append(random_object(rng, cfg, background=bg, others=specs))
     scene = compose(bg, specs, cfg, rng)                  # paint in list order, light, add noise
 
-which is `render_scene`; a video is `compose` again per frame with specs moved by
-`dataclasses.replace(spec, center=(x, y))` and one fixed `Lighting` (see `random_lighting`).
+which is `render_scene`; a video is `paint` (compose's image and class map alone) per frame with specs
+moved by `dataclasses.replace(spec, center=(x, y))` and one fixed `Lighting` (see `random_lighting`).
 
 This module composes; the parts live in `config` (classes, SceneConfig), `textures` (colour fields,
 backgrounds) and `shapes` (objects, signed distances, drawing), and are re-exported here. Objects are

@@ -221,11 +221,15 @@ def _square(spec: ObjectSpec, size: tuple[int, int]):
 def object_mask(spec: ObjectSpec, size: tuple[int, int]) -> np.ndarray:
     """bool (H, W) mask of the pixel centres the object covers (signed distance <= 0), as `_draw` paints
     it before any occlusion; evaluated on its bounding square only."""
-    mask = np.zeros(size, bool)
-    frame = _square(spec, size)
+    return mark(spec, np.zeros(size, bool))
+
+
+def mark(spec: ObjectSpec, mask: np.ndarray) -> np.ndarray:
+    """`mask` (bool (H, W)) with the pixels of `object_mask` set too, in place; returns it."""
+    frame = _square(spec, mask.shape)
     if frame is not None:
         y0, y1, x0, x1, dx, dy = frame
-        np.less_equal(_signed_distance(spec, dx, dy), 0.0, out=mask[y0:y1, x0:x1])
+        mask[y0:y1, x0:x1] |= _signed_distance(spec, dx, dy) <= 0.0
     return mask
 
 

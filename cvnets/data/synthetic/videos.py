@@ -59,7 +59,7 @@ from cvnets.data.synthetic.scenes import (
     random_background,
     random_object,
 )
-from cvnets.data.synthetic.shapes import object_mask
+from cvnets.data.synthetic.shapes import mark
 from cvnets.data.synthetic.trees import Tree, random_tree
 from cvnets.data.synthetic.walkers import Walker, gait_phases, parts, random_walker
 
@@ -426,18 +426,15 @@ def _background_at(plan: _Plan, t: int, rng: np.random.Generator) -> tuple[np.nd
         bg = tree.over(bg, t)
     shadow_mask = np.zeros(plan.canvas, bool)
     if plan.shadow_darkness > 0:
-        shade = np.zeros(plan.canvas, np.float32)
-        hard = np.zeros(plan.canvas, np.float32)
+        shade = np.zeros(plan.canvas, bool)  # where any object's shadow falls; hard: a moving one's
+        hard = np.zeros(plan.canvas, bool)
         for k, (spec, track) in enumerate(zip(plan.specs, plan.tracks, strict=True)):
             casters = _shapes_at(plan, k, t, plan.shadow_offset * spec.radius)
             if plan.walkers[k] is None:  # a shape's shadow is squashed; a walker's falls as its parts
                 casters = [dataclasses.replace(c, aspect=c.aspect * 0.8) for c in casters]
-            m = np.zeros(plan.canvas, np.float32)
             for caster in casters:
-                m[object_mask(caster, plan.canvas)] = 1.0
-            if track.moving[t]:
-                hard = np.maximum(hard, m)
-            shade = np.maximum(shade, m)
+                mark(caster, hard if track.moving[t] else shade)
+        shade |= hard
         soft = box_blur(shade, max(1, round(min(plan.canvas) * 0.008)))
         bg = bg * (1.0 - plan.shadow_darkness * soft)[..., None]
         if plan.shadow_labelled:
