@@ -22,6 +22,7 @@ from torch.utils.data import default_collate
 
 from cvnets.callbacks import AtomicCheckpointIO
 from cvnets.data import DataModule
+from cvnets.data.datamodule import training_threads
 from cvnets.distributed import is_rank_zero, prepare_sweep_job, resume_point
 from cvnets.errors import ConfigError
 from cvnets.export import export_onnx
@@ -57,6 +58,14 @@ def build_datamodule(cfg: DictConfig, model_hparams: dict[str, Any] | None = Non
             "data must be a config group choice (e.g. data=digits or data=folder data.root=PATH)"
         )
     return instantiate(dict(data, seed=cfg.seed, **overrides), _recursive_=False)
+
+
+def share_cores(datamodule: DataModule) -> None:
+    """Leave the loader workers their cores: torch in this process takes the ones they leave."""
+    threads = training_threads(datamodule.num_workers)
+    if threads is not None and threads != torch.get_num_threads():
+        log.info("%d loader workers: %d torch threads here", datamodule.num_workers, threads)
+        torch.set_num_threads(threads)
 
 
 def task_class(cfg: DictConfig) -> type[VisionTask]:
@@ -215,6 +224,7 @@ def train(cfg: DictConfig) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     L.seed_everything(cfg.seed, workers=True)
     datamodule = build_datamodule(cfg)  # first: it resolves what the data decides (data.image_size=auto)
+    share_cores(datamodule)
     if is_rank_zero():
         (out / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
     task = build_task(cfg, **data_shape(datamodule))
@@ -305,6 +315,7 @@ def evaluate(cfg: DictConfig) -> dict[str, float]:
     else:
         task, hp = _model_hparams(cfg)
         datamodule = build_datamodule(cfg, hp)
+    share_cores(datamodule)
     trainer = instantiate(cfg.trainer, logger=False, callbacks=[])
     metrics = _stage_metrics(trainer.test(task, datamodule=datamodule))
     _write_json(metrics, Path(cfg.metrics_file))

@@ -197,6 +197,22 @@ def test_training_items_and_collate():
         ProceduralVideosDataset(3, "train", 0, 64, samples_per_clip=50, video=dict(frames=20, warmup=6))
 
 
+def test_training_batches_do_not_depend_on_loader_workers():
+    from cvnets.data import DataModule
+
+    ds = {
+        "_target_": "cvnets.data.bgs.ProceduralVideosDataset",
+        **dict(size=4, split="train", seed=0, image_size=(64, 80), samples_per_clip=3),
+        "video": dict(frames=12, warmup=4),
+    }
+
+    def epoch(workers):
+        loader = DataModule(train=ds, batch_size=2, num_workers=workers, seed=5).train_dataloader()
+        return [torch.cat([f, e, r, y[:, None].float()], 1) for (f, e, r), y, _ in loader]
+
+    assert all(torch.equal(a, b) for a, b in zip(epoch(0), epoch(2), strict=True))
+
+
 def _runtime_backgrounds(frames):
     model = BackgroundModel()
     return [model.step(f) for f in frames]

@@ -156,6 +156,26 @@ def test_batches_do_not_depend_on_worker_count():
     assert torch.equal(first_epoch(0), first_epoch(2))
 
 
+def test_loader_workers_leave_torch_the_cores_they_do_not_take(monkeypatch):
+    from cvnets.data import DataModule
+    from cvnets.data.datamodule import auto_workers, cores, training_threads
+    from cvnets.errors import ConfigError
+
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    assert training_threads(0) is None  # no workers: torch's own default
+    assert training_threads(1) == max(1, cores() - 1)
+    assert training_threads(cores() + 3) == 1
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")
+    assert training_threads(2) is None  # the user's count stands
+    assert auto_workers() == max(0, min(8, cores() - 2))
+    assert auto_workers(minimum=9) == 9
+    ds = {"_target_": "cvnets.data.classification.DigitsDataset", "size": 40, "split": "train"}
+    assert DataModule(train=ds, num_workers="auto", min_workers=3).num_workers >= 3
+    assert DataModule(train=ds, num_workers=1, min_workers=3).num_workers == 1  # a count given is kept
+    with pytest.raises(ConfigError, match="min_workers"):
+        DataModule(train=ds, min_workers=-1)
+
+
 def test_cached_splits_serve_the_same_batches_within_their_budget():
     from cvnets.data import DataModule
     from cvnets.errors import ConfigError

@@ -14,10 +14,28 @@ from cvnets.distributed import shard
 from cvnets.errors import ConfigError
 
 
-def auto_workers() -> int:
-    """Loader processes worth having: none on a 2-core machine, where generating in the training process
-    beats sharing the cores with workers (docs/BENCHMARKS.md), else up to 8 leaving 2 cores to training."""
-    return max(0, min(8, (os.cpu_count() or 1) - 2))
+def cores() -> int:
+    """CPU cores this process may run on: its affinity (a cluster job's share, not the whole node)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # macOS, Windows
+        return os.cpu_count() or 1
+
+
+def auto_workers(minimum: int = 0) -> int:
+    """Loader processes worth having: cores - 2 (up to 8), leaving 2 cores to training, and at least
+    `minimum`. Where making a batch costs less than training on it, none on a 2-core machine beats sharing
+    its cores (docs/BENCHMARKS.md); a data config whose generator costs more asks for a minimum."""
+    return max(minimum, min(8, cores() - 2))
+
+
+def training_threads(workers: int) -> int | None:
+    """Torch threads for the training process beside `workers` loader processes: the cores they leave, at
+    least one, so the two do not fight over the same cores (docs/BENCHMARKS.md, background subtraction).
+    None (keep torch's default) without workers, or where OMP_NUM_THREADS sets the count already."""
+    if workers == 0 or "OMP_NUM_THREADS" in os.environ:
+        return None
+    return max(1, cores() - workers)
 
 
 class DataModule(L.LightningDataModule):
@@ -37,6 +55,7 @@ class DataModule(L.LightningDataModule):
         test: dict | None = None,
         batch_size: int = 64,
         num_workers: int | str = "auto",
+        min_workers: int = 0,
         seed: int = 0,
         class_names: Sequence[str] | None = None,
         reader_options: Mapping[str, Any] | None = None,
@@ -49,8 +68,10 @@ class DataModule(L.LightningDataModule):
         super().__init__()
         if not isinstance(batch_size, int) or batch_size < 1:
             raise ConfigError(f"data.batch_size must be a positive integer, got {batch_size!r}")
+        if isinstance(min_workers, bool) or not isinstance(min_workers, int) or min_workers < 0:
+            raise ConfigError(f"data.min_workers must be an integer >= 0, got {min_workers!r}")
         if num_workers == "auto":
-            num_workers = auto_workers()
+            num_workers = auto_workers(min_workers)
         if not isinstance(num_workers, int) or num_workers < 0:
             raise ConfigError(f"data.num_workers must be an integer >= 0 or 'auto', got {num_workers!r}")
         if isinstance(cache_mb, bool) or not isinstance(cache_mb, int | float) or cache_mb < 0:
