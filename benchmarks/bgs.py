@@ -40,6 +40,7 @@ from benchmarks.common import (
 )
 from cvnets.classical.bgs import make_method
 from cvnets.data.bgs import ProceduralVideosDataset
+from cvnets.data.datamodule import auto_workers, training_threads
 from cvnets.data.synthetic.videos import CATEGORIES
 from cvnets.runtime import load_model
 from cvnets.runtime.video import read_frames
@@ -63,8 +64,20 @@ def training_flops(task: BackgroundSubtractionTask, batch) -> float:
     return counted_flops(lambda: task.loss(task(f, e, r).float(), y).backward(), task)
 
 
-def throughput(task: BackgroundSubtractionTask, dataset, batch: int, framework: bool, tmp: Path) -> float:
-    """Frames/s of STEPS training steps: the Trainer with the framework's callbacks, or a plain loop."""
+def throughput(
+    task: BackgroundSubtractionTask, dataset, batch: int, framework: bool, tmp: Path, workers: int
+) -> float:
+    """Frames/s of STEPS training steps: the Trainer with the framework's callbacks, or a plain loop, both
+    with the default's loader workers and the torch threads it leaves them (cvnets.pipeline.share_cores)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(training_threads(workers) or threads)
+    try:
+        return _throughput(task, dataset, batch, framework, tmp, workers)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _throughput(task, dataset, batch: int, framework: bool, tmp: Path, workers: int) -> float:
     import lightning as L
 
     from benchmarks.common import loader
@@ -87,12 +100,12 @@ def throughput(task: BackgroundSubtractionTask, dataset, batch: int, framework: 
             callbacks=[SeedEveryStep(0), ResumeDataPosition()],
         )
         t = time.perf_counter()
-        trainer.fit(task, train_dataloaders=loader(dataset, batch, 0))
+        trainer.fit(task, train_dataloaders=loader(dataset, batch, workers))
         return frames / (time.perf_counter() - t)
     net = task.train().to(memory_format=torch.channels_last)
     opt = torch.optim.AdamW(net.parameters(), lr=1e-3)
     t = time.perf_counter()
-    for i, ((f, e, r), y, _) in enumerate(loader(dataset, batch, 0)):
+    for i, ((f, e, r), y, _) in enumerate(loader(dataset, batch, workers)):
         if i == STEPS:
             break
         with cpu_autocast(trained_precision()):
@@ -188,13 +201,15 @@ def main() -> None:
 
     best = run_dir / "checkpoints" / "best.ckpt"
     task = BackgroundSubtractionTask.from_checkpoint(best)
-    per_clip = OmegaConf.load(REPO / "configs" / "data" / "videos.yaml").samples_per_clip
-    train = ProceduralVideosDataset(400, "train", 0, 128, samples_per_clip=per_clip)
-    batch = 8
+    data_cfg = OmegaConf.load(REPO / "configs" / "data" / "videos.yaml")
+    train = ProceduralVideosDataset(400, "train", 0, 128, samples_per_clip=data_cfg.samples_per_clip)
+    batch, workers = 8, auto_workers(data_cfg.min_workers)
 
     # the better of two runs each, as for classification: one run of 30 steps read 0.88 or 1.02 (12-17)
     def speed(framework: bool) -> float:
-        return throughput(BackgroundSubtractionTask.from_checkpoint(best), train, batch, framework, tmp)
+        return throughput(
+            BackgroundSubtractionTask.from_checkpoint(best), train, batch, framework, tmp, workers
+        )
 
     plain, fw = max(speed(False), speed(False)), max(speed(True), speed(True))
     t = time.perf_counter()
@@ -226,7 +241,12 @@ def main() -> None:
             ", ".join(f"{v['seconds']:.0f}: {v['val/f_measure']:.3f}" for v in curve),
             "",
         ),
-        ("framework training throughput", f"{fw:.0f} frames/s", ""),
+        (
+            f"framework training throughput ({workers} loader workers, "
+            f"{training_threads(workers) or torch.get_num_threads()} torch threads, as the default)",
+            f"{fw:.0f} frames/s",
+            "",
+        ),
         ("plain loop, same model/data/batch", f"{plain:.0f} frames/s", ""),
         ("framework / plain", f"{fw / plain:.2f}", ">= 0.90"),
         (

@@ -64,7 +64,12 @@ def share_cores(datamodule: DataModule) -> None:
     """Leave the loader workers their cores: torch in this process takes the ones they leave."""
     threads = training_threads(datamodule.num_workers)
     if threads is not None and threads != torch.get_num_threads():
-        log.info("%d loader workers: %d torch threads here", datamodule.num_workers, threads)
+        log.info(
+            "%d loader workers: torch threads %d -> %d",
+            datamodule.num_workers,
+            torch.get_num_threads(),
+            threads,
+        )
         torch.set_num_threads(threads)
 
 
