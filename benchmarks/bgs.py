@@ -1,6 +1,6 @@
 """Background subtraction benchmarks, each measured in this one run (compare ratios; shared machines vary).
 
-    .venv/bin/python -m benchmarks.bgs               # ~17 minutes on 2 AMX cores, ~31 in fp32 on AVX2
+    .venv/bin/python -m benchmarks.bgs               # ~27 minutes on 2 AMD EPYC cores with bf16
 
 1. The default `python train.py task=bgs`: wall time, test F-measure (overall, per category), val F over time.
 2. The classical methods (MOG2, KNN, ViBe, temporal median) scored by `eval.py task=bgs method=...` on the
@@ -40,7 +40,7 @@ from benchmarks.common import (
 )
 from cvnets.classical.bgs import make_method
 from cvnets.data.bgs import ProceduralVideosDataset
-from cvnets.data.datamodule import auto_workers, training_threads
+from cvnets.data.datamodule import auto_workers, cores, training_threads
 from cvnets.data.synthetic.videos import CATEGORIES
 from cvnets.runtime import load_model
 from cvnets.runtime.video import read_frames
@@ -242,8 +242,8 @@ def main() -> None:
             "",
         ),
         (
-            f"framework training throughput ({workers} loader workers, "
-            f"{training_threads(workers) or torch.get_num_threads()} torch threads, as the default)",
+            f"framework training throughput (as the default: {workers} loader workers, torch on "
+            f"{training_threads(workers) or torch.get_num_threads()} of {cores()} cores)",
             f"{fw:.0f} frames/s",
             "",
         ),

@@ -27,7 +27,7 @@ video:  # cvnets.data.synthetic.videos.VideoConfig
 train:
   _target_: cvnets.data.bgs.ProceduralVideosDataset
   split: train
-  size: 5600         # clips (13 minutes on 2 AMX cores in bf16, the <= 15 minute bar; 25 in fp32 on AVX2)
+  size: 5600         # clips (11 minutes on 2 AMD EPYC cores in bf16, the <= 15 minute bar; 25 in fp32 on AVX2)
   seed: ${seed}
   image_size: ${data.image_size}
   samples_per_clip: ${data.samples_per_clip}
