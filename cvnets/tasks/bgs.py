@@ -124,9 +124,9 @@ class StackedInputs(nn.Module):
             if self.signed:
                 parts.append(CUE_SCALE * (frame - empty))
             parts += [CUE_SCALE * cue for cue in self.cues(*images)]
-        if frame.device.type == "cpu" and torch.is_autocast_enabled("cpu"):
-            dtype = torch.get_autocast_dtype("cpu")
-            parts = [part.to(dtype) for part in parts]
+        device = frame.device.type
+        if torch.is_autocast_enabled(device):
+            parts = [part.to(torch.get_autocast_dtype(device)) for part in parts]
         x = torch.cat(parts, 1)
         conv = getattr(self.net, "input_conv", None)
         if isinstance(conv, nn.Conv2d) and is_channels_last(conv.weight):  # converted once, here, where

@@ -120,7 +120,10 @@ def _light(img: np.ndarray, light: Lighting, out: np.ndarray | None = None) -> n
     ((x - 0.5) * contrast + 0.5 + brightness) * gain * illumination = (x * scale + offset) * illumination.
     """
     if light == _NO_LIGHTING:  # exact either way: x * 1 + 0 is x
-        return img if out is None else _copied(img, out)
+        if out is None:
+            return img
+        np.copyto(out, img)
+        return out
     h, w = img.shape[1:]
     gain = np.asarray(light.gain, np.float32)
     img *= (light.contrast * gain)[:, None, None]
@@ -133,11 +136,6 @@ def _light(img: np.ndarray, light: Lighting, out: np.ndarray | None = None) -> n
         (gy / h) * np.arange(h, dtype=np.float32)
     )[:, None]
     return np.multiply(img, illum, out=img if out is None else out)
-
-
-def _copied(src: np.ndarray, out: np.ndarray) -> np.ndarray:
-    np.copyto(out, src)
-    return out
 
 
 def apply_lighting(img: np.ndarray, light: Lighting) -> np.ndarray:

@@ -542,6 +542,6 @@ def render_clip(cfg: VideoConfig, seed: int, split: str, index: int, frames: int
     n = cfg.frames if frames is None else frames
     if not 1 <= n <= cfg.frames:
         raise ValueError(f"frames must be in 1..{cfg.frames}, got {frames}")
-    rendered = [render_frame(plan, t, clip_rng(seed, split, index, t)) for t in range(n)]
-    images, gts = ([r[k] for r in rendered] for k in (0, 1))
-    return Clip(category, images, gts, plan.roi, (cfg.warmup + 1, cfg.frames))
+    rendered = (render_frame(plan, t, clip_rng(seed, split, index, t)) for t in range(n))
+    images, gts = zip(*rendered, strict=True)
+    return Clip(category, list(images), list(gts), plan.roi, (cfg.warmup + 1, cfg.frames))
