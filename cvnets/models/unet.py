@@ -1,7 +1,5 @@
 """U-Net (Ronneberger et al., 2015): an encoder-decoder with skip connections, for dense prediction."""
 
-import functools
-
 import torch
 from torch import nn
 
@@ -67,17 +65,13 @@ class Up(nn.Module):
 
     def forward(self, x: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
         up = self.up(x)
-        if up.requires_grad:  # training: the concatenation hands back its gradient as strided views
-            channels_last = up.is_contiguous(memory_format=torch.channels_last)
-            up.register_hook(functools.partial(_dense_like, channels_last))
+        if up.requires_grad:  # torch.cat's backward hands `up` its gradient as a strided slice of the
+            # concatenation's, and the CPU bilinear upsampling's backward ran 4-6x slower on that than on a
+            # dense copy (bf16, channels_last, batch 96: 100 ms of a 750 ms bgs step against 25)
+            cl = up.is_contiguous(memory_format=torch.channels_last)
+            fmt = torch.channels_last if cl else torch.contiguous_format
+            up.register_hook(lambda grad: grad.contiguous(memory_format=fmt))
         return self.conv(torch.cat([up, skip], dim=1))
-
-
-def _dense_like(channels_last: bool, grad: torch.Tensor) -> torch.Tensor:
-    """The gradient in the dense layout of the tensor it belongs to. torch.cat's backward returns each input's
-    gradient as a slice of the output's, and the CPU bilinear upsampling's backward on such a slice ran 4-6x
-    slower than on a dense copy (bf16, channels_last, batch 96: 100 ms of a 750 ms bgs step against 25)."""
-    return grad.contiguous(memory_format=torch.channels_last if channels_last else torch.contiguous_format)
 
 
 class UNet(nn.Module):

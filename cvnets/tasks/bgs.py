@@ -75,8 +75,8 @@ def _cat_channels_last(parts: list[torch.Tensor]) -> torch.Tensor:
     in bf16: 49 ms against 80). `out=` has no autograd, so inputs that need gradients take the two passes."""
     if torch.onnx.is_in_onnx_export() or any(p.requires_grad for p in parts):
         return torch.cat(parts, 1).contiguous(memory_format=torch.channels_last)
-    n, _, h, w = parts[0].shape
-    shape, first = (n, sum(p.shape[1] for p in parts), h, w), parts[0]
+    first = parts[0]
+    shape = (first.shape[0], sum(p.shape[1] for p in parts), *first.shape[2:])
     out = torch.empty(shape, dtype=first.dtype, device=first.device, memory_format=torch.channels_last)
     return torch.cat(parts, 1, out=out)
 
@@ -140,8 +140,8 @@ class StackedInputs(nn.Module):
         if torch.is_autocast_enabled(device):
             parts = [part.to(torch.get_autocast_dtype(device)) for part in parts]
         conv = getattr(self.net, "input_conv", None)
-        if isinstance(conv, nn.Conv2d) and is_channels_last(conv.weight):  # in the layout the conv would
-            return self.net(_cat_channels_last(parts))  # convert to in both passes, written once
+        if isinstance(conv, nn.Conv2d) and is_channels_last(conv.weight):  # written once in the layout
+            return self.net(_cat_channels_last(parts))  # the conv would convert to in both passes
         return self.net(torch.cat(parts, 1))
 
     def cues(self, frame: torch.Tensor, empty: torch.Tensor, recent: torch.Tensor) -> list[torch.Tensor]:
