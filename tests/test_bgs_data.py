@@ -213,6 +213,33 @@ def test_training_batches_do_not_depend_on_loader_workers():
     assert all(torch.equal(a, b) for a, b in zip(epoch(0), epoch(2), strict=True))
 
 
+def test_progressive_stages_render_the_first_clips_smaller_and_train_on_them_first():
+    from cvnets.data import DataModule
+
+    common = dict(split="train", seed=0, samples_per_clip=2, video=dict(frames=10, warmup=4))
+    ds = ProceduralVideosDataset(5, image_size=(64, 80), progressive=[[3, 32]], **common)
+    assert ds.blocks == [3, 2]
+    small, full = (
+        ProceduralVideosDataset(5, image_size=32, **common),
+        ProceduralVideosDataset(5, image_size=(64, 80), **common),
+    )
+    assert torch.equal(ds[1][0][0], small[1][0][0]) and torch.equal(ds[4][0][0], full[4][0][0])
+    loader = DataModule(
+        train={
+            "_target_": "cvnets.data.bgs.ProceduralVideosDataset",
+            "size": 5,
+            "image_size": [64, 80],
+            "progressive": [[3, 32]],
+            **common,
+        },
+        batch_size=2,
+        num_workers=0,
+        seed=5,
+    ).train_dataloader()
+    shapes = [tuple(f.shape[2:]) for (f, _, _), _, _ in loader]
+    assert shapes == [(32, 32), (32, 32), (64, 80)]  # 3 clips padded to 2 whole batches, then the rest
+
+
 def _runtime_backgrounds(frames):
     model = BackgroundModel()
     return [model.step(f) for f in frames]

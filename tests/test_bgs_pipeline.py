@@ -18,6 +18,7 @@ DATA = (
     "task=bgs",
     "data.image_size=[48,64]",
     "data.train.size=8",
+    "data.train.progressive=[[4,[32,48]]]",  # the first 4 clips smaller, as the default trains
     "data.val.size=2",
     "data.test.size=2",
     "data.video.frames=20",

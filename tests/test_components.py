@@ -86,6 +86,23 @@ def test_sampler_is_a_function_of_seed_and_epoch():
     assert list(a) == first  # the skip applies once
 
 
+def test_sampler_blocks_come_in_order_and_never_share_a_batch():
+    """Blocks (a dataset's progressive stages) are shuffled within, in order, and padded to whole batches
+    on every rank, so no batch of any rank mixes two; the ranks' union is the epoch."""
+    blocks, batch, world = [13, 17, 6], 4, 2
+    ranges = [range(0, 13), range(13, 30), range(30, 36)]
+    shares = [list(EpochShuffleSampler(36, 5, r, world, blocks, batch)) for r in range(world)]
+    assert len({len(s) for s in shares}) == 1 and set().union(*map(set, shares)) == set(range(36))
+    for share in shares:
+        for k in range(0, len(share), batch):
+            assert sum(any(i in r for i in share[k : k + batch]) for r in ranges) == 1, share
+        assert [next(b for b, r in enumerate(ranges) if i in r) for i in share] == sorted(
+            next(b for b, r in enumerate(ranges) if i in r) for i in share
+        )
+    with pytest.raises(ValueError, match="sum to 36"):
+        EpochShuffleSampler(36, blocks=[13, 17])
+
+
 def test_atomic_checkpoint_survives_a_failed_save(tmp_path):
     io = AtomicCheckpointIO()
     path = tmp_path / "last.ckpt"
@@ -249,5 +266,15 @@ def test_procedural_datasets_check_their_keys_in_one_place():
         ProceduralFlowDataset(2, flow={"nope": 1})
     with pytest.raises(ConfigError, match=r"data\.scene: "):
         ShapeScenesDataset(2, scene={"min_objects": 5, "max_objects": 1})
+    with pytest.raises(ConfigError, match=r"data\.train\.progressive stages hold 4 items, .* the split's 4"):
+        ProceduralVideosDataset(4, samples_per_clip=2, progressive=[[1, 64], [3, 96]])
+    with pytest.raises(
+        ConfigError, match=r"data\.train\.progressive must be a list of \[count >= 1, image_size\], got 64"
+    ):
+        ProceduralVideosDataset(4, samples_per_clip=2, progressive=[64])
+    with pytest.raises(ConfigError, match=r"progressive stage \[2, 16\]: data\.image_size .* >= 32, got 16"):
+        ProceduralVideosDataset(4, samples_per_clip=2, progressive=[[2, 16]])
+    with pytest.raises(ConfigError, match=r"data\.test\.progressive needs data\.test\.samples_per_clip"):
+        ProceduralVideosDataset(4, split="test", progressive=[[2, 64]])
     scenes = ShapeBoxesDataset(3, image_size=[64, 96], scene={"max_objects": 2})
     assert len(scenes) == 3 and scenes.cfg.size == (64, 96) and scenes.cfg.max_objects == 2

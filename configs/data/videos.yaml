@@ -28,6 +28,7 @@ train:
   _target_: cvnets.data.bgs.ProceduralVideosDataset
   split: train
   size: 5600         # clips (11 minutes on 2 AMD EPYC cores in bf16, the <= 15 minute bar; 25 in fp32 on AVX2)
+  progressive: null  # [[clips, frame size], ...]: the first clips rendered smaller, trained on first
   seed: ${seed}
   image_size: ${data.image_size}
   samples_per_clip: ${data.samples_per_clip}

@@ -111,8 +111,14 @@ class ProceduralVideosDataset(ProceduralDataset):
         samples_per_clip: int | None = None,
         video: dict | None = None,
         class_names: Sequence[str] | None = None,
+        progressive: Sequence[Sequence[Any]] | None = None,
     ) -> None:
-        super().__init__(size, split, seed, image_size, video)
+        super().__init__(size, split, seed, image_size, video, progressive)
+        if progressive and samples_per_clip is None:
+            raise ConfigError(
+                f"data.{split}.progressive needs data.{split}.samples_per_clip: evaluation reads every "
+                "frame of every clip in order, at one frame size"
+            )
         if samples_per_clip is not None and not 1 <= samples_per_clip <= self.cfg.frames - self.cfg.warmup:
             raise ConfigError(
                 f"data samples_per_clip must be in 1..{self.cfg.frames - self.cfg.warmup} "
@@ -129,7 +135,7 @@ class ProceduralVideosDataset(ProceduralDataset):
 
     def _clip(self, index: int, frames: int | None = None):
         if self._cached is None or self._cached[0] != (index, frames):
-            clip = render_clip(self.cfg, self.seed, self.split, index, frames)
+            clip = render_clip(self.settings_for(index), self.seed, self.split, index, frames)
             self._cached = ((index, frames), clip, _Stream(clip.frames.__getitem__, every=self.cfg.frames))
         return self._cached[1], self._cached[2]
 
@@ -162,7 +168,7 @@ class ProceduralVideosDataset(ProceduralDataset):
     def write(self, root: Path, n: int) -> Path:
         """Write the first n clips in the CDnet 2014 layout (`<root>/<category>/<video>/...`)."""
         for i in range(min(n, self.size)):
-            clip = render_clip(self.cfg, self.seed, self.split, i)
+            clip = render_clip(self.settings_for(i), self.seed, self.split, i)
             cdnet.write_video(
                 root,
                 clip.category,

@@ -136,7 +136,9 @@ class DataModule(L.LightningDataModule):
                 ds, batch_sampler=[batches[i] for i in shard(len(batches), rank, world)], **common
             )
         if shuffle:
-            sampler = EpochShuffleSampler(len(ds), self.seed, rank=rank, world_size=world)
+            sampler = EpochShuffleSampler(
+                len(ds), self.seed, rank, world, getattr(ds, "blocks", None), self.batch_size
+            )
         else:
             sampler = shard(len(ds), rank, world)
         return DataLoader(ds, batch_size=self.batch_size, sampler=sampler, **common)
