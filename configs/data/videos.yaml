@@ -27,8 +27,10 @@ video:  # cvnets.data.synthetic.videos.VideoConfig
 train:
   _target_: cvnets.data.bgs.ProceduralVideosDataset
   split: train
-  size: 5600         # clips (11 minutes on 2 AMD EPYC cores in bf16, the <= 15 minute bar; 25 in fp32 on AVX2)
-  progressive: null  # [[clips, frame size], ...]: the first clips rendered smaller, trained on first
+  size: 10000        # clips (9-11 minutes on 2 AMD EPYC cores in bf16, the <= 15 minute bar)
+  progressive: [[6000, 64], [2000, 96]]  # coarse to fine: the first 6000 clips at 64x64, the next 2000 at
+                     # 96x96, the last 2000 at image_size; a 64x64 clip costs ~a third of a 128x128 one, and
+                     # the fully convolutional network learns the same cues from it (docs/BENCHMARKS.md)
   seed: ${seed}
   image_size: ${data.image_size}
   samples_per_clip: ${data.samples_per_clip}
