@@ -10,7 +10,7 @@ headline: f_measure   # CDnet's overall F (per video -> per category -> mean); s
 headline_mode: max
 
 trainer:
-  max_epochs: 1           # one pass over 5600 procedural clips (more scenes beat repeating fewer)
+  max_epochs: 1           # one pass over data.train.size procedural clips (more scenes beat repeating fewer)
   val_check_interval: 0.25  # validate (and keep the best checkpoint) four times during the pass
   precision: bf16-mixed  # bf16 autocast where there are bf16 kernels (README: Precision); export stays fp32
 
