@@ -276,5 +276,11 @@ def test_procedural_datasets_check_their_keys_in_one_place():
         ProceduralVideosDataset(4, samples_per_clip=2, progressive=[[2, 16]])
     with pytest.raises(ConfigError, match=r"data\.test\.progressive needs data\.test\.samples_per_clip"):
         ProceduralVideosDataset(4, split="test", progressive=[[2, 64]])
+    pairs = ProceduralFlowDataset(3, image_size=[64, 96], progressive=[[2, [32, 48]]])
+    assert (
+        pairs.blocks == [2, 1]
+        and pairs[1][0][0].shape[1:] == (32, 48)
+        and pairs[2][0][0].shape[1:] == (64, 96)
+    )
     scenes = ShapeBoxesDataset(3, image_size=[64, 96], scene={"max_objects": 2})
     assert len(scenes) == 3 and scenes.cfg.size == (64, 96) and scenes.cfg.max_objects == 2

@@ -30,6 +30,7 @@ train:
   _target_: cvnets.data.flow.ProceduralFlowDataset
   split: train
   size: 14000  # 16 minutes on 2 AMX cores in bf16 (the <= 20 minute bar), 34 in fp32 on an AVX2-only CPU
+  progressive: null  # [[pairs, [H, W]], ...]: the first pairs rendered smaller, trained on first
   seed: ${seed}
   image_size: ${data.image_size}
   flow: ${data.flow}

@@ -7,6 +7,7 @@ with ground truth and of the occluded ones, and whether the occlusion mask is kn
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -56,11 +57,12 @@ class ProceduralFlowDataset(ProceduralDataset):
         image_size: int | Sequence[int] = (96, 128),
         flow: dict | None = None,
         class_names: Sequence[str] | None = None,
+        progressive: Sequence[Sequence[Any]] | None = None,
     ) -> None:
-        super().__init__(size, split, seed, image_size, flow)
+        super().__init__(size, split, seed, image_size, flow, progressive)
 
     def __getitem__(self, i: int) -> Sample:
-        p = flow_pair(self.seed, self.split, i, self.cfg)
+        p = flow_pair(self.seed, self.split, i, self.settings_for(i))
         return make_sample(p.frame1, p.frame2, p.flow, np.ones(p.occluded.shape, bool), p.occluded)
 
     def write(self, root: Path, n: int) -> Path:
@@ -68,7 +70,7 @@ class ProceduralFlowDataset(ProceduralDataset):
         NNNNN_img1.png, NNNNN_img2.png, NNNNN_flow.flo, NNNNN_occ.png (255 = occluded)."""
         root.mkdir(parents=True, exist_ok=True)
         for i in range(min(n, self.size)):
-            p = flow_pair(self.seed, self.split, i, self.cfg)
+            p = flow_pair(self.seed, self.split, i, self.settings_for(i))
             for name, frame in (("img1", p.frame1), ("img2", p.frame2)):
                 Image.fromarray(np.rint(frame * 255).astype(np.uint8)).save(root / f"{i:05d}_{name}.png")
             write_flo(root / f"{i:05d}_flow.flo", p.flow)
