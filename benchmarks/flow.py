@@ -158,10 +158,16 @@ def main(quick: bool = False) -> None:
     peak32, peak16, precision, peak = cpu_peaks()
 
     fns_cfg = ("model=flownet_s",)
-    pairs = round(DATA["train"]["size"] * fns_speed / fw)
-    fns = or_failure(
-        lambda: timed_run("task=flow", "flownet_s", tmp, *fns_cfg, f"data.train.size={pairs}", *few)
+    # the default's whole schedule scaled by the speed ratio: every stage of data.train.progressive too
+    scale = fns_speed / fw
+    stages = [[round(n * scale), list(size)] for n, size in DATA["train"].get("progressive") or ()]
+    pairs = round(DATA["train"]["size"] * scale)
+    coarse = ", coarse to fine as the default" if stages else ""
+    budget = (
+        f"data.train.size={pairs}",
+        f"data.train.progressive={stages or 'null'}",
     )
+    fns = or_failure(lambda: timed_run("task=flow", "flownet_s", tmp, *fns_cfg, *budget, *few))
 
     classical = {name: or_failure(lambda name=name: eval_method(tmp, name, *few)) for name in METHODS}
 
@@ -196,7 +202,7 @@ def main(quick: bool = False) -> None:
          f"{m['epe']:.3f} px", "<= 1.0, below DIS"),
         metrics_row("PWC-Net-lite (default)", m),
         ("val EPE over time (s: px)", curve, ""),
-        (f"`model=flownet_s`, same budget ({pairs} pairs): wall time / test EPE",
+        (f"`model=flownet_s`, same budget ({pairs} pairs{coarse}): wall time / test EPE",
          fns if isinstance(fns, str) else f"{fns['wall']:.0f} s / {fns['test']['epe']:.3f} px", ""),
         metrics_row("FlowNetS", fns if isinstance(fns, str) else fns["test"]),
         *(metrics_row(f"OpenCV {name}", classical[name]) for name in METHODS),

@@ -382,7 +382,14 @@ def test_metric_values_on_hand_made_fields():
 
 
 # ------------------------------------------------------------------------------------------ entry points
-DATA = ("task=flow", "data.image_size=[64,64]", "data.train.size=16", "data.val.size=4", "data.test.size=4")
+DATA = (
+    "task=flow",
+    "data.image_size=[64,64]",
+    "data.train.size=16",
+    "data.train.progressive=[[8,[32,32]]]",  # the first 8 pairs smaller, as the default trains
+    "data.val.size=4",
+    "data.test.size=4",
+)
 TINY = (*DATA, *SMOKE, "data.batch_size=4")
 TINY_LARGE = ("task=flow", "data.image_size=[96,128]", "data.test.size=2")  # 3x the training area
 

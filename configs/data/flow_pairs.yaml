@@ -29,8 +29,9 @@ flow:  # cvnets.data.synthetic.flow.FlowConfig
 train:
   _target_: cvnets.data.flow.ProceduralFlowDataset
   split: train
-  size: 14000  # 16 minutes on 2 AMX cores in bf16 (the <= 20 minute bar), 34 in fp32 on an AVX2-only CPU
-  progressive: null  # [[pairs, [H, W]], ...]: the first pairs rendered smaller, trained on first
+  size: 24000  # pairs: 12000 at 96x128, 6000 at 128x176, 6000 at image_size (16 minutes on 2 AMD EPYC cores)
+  progressive: [[12000, [96, 128]], [6000, [128, 176]]]  # coarse to fine: the first pairs rendered smaller,
+               # trained on first (a 96x128 pair costs a third of a 160x224 one; docs/BENCHMARKS.md)
   seed: ${seed}
   image_size: ${data.image_size}
   flow: ${data.flow}
